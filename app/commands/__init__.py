@@ -1,0 +1,1 @@
+"""Sub-commands of the `tubes` CLI, one module per area; `app.cli` registers them."""
