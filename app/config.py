@@ -1,0 +1,107 @@
+"""Service settings from the environment (pydantic-settings).
+
+Nothing is read at import: call :func:`get_settings` where settings are needed and pass the object on.
+Every setting has the ``TUBES_`` prefix except the three that deployment tools conventionally set
+without one: ``DATABASE_URL`` and ``REDIS_URL``.
+"""
+
+from __future__ import annotations
+
+import secrets
+from pathlib import Path
+from typing import Annotated, Any
+
+from pydantic import AliasChoices, Field, field_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+
+
+def _split_commas(value: Any) -> Any:
+    # Environment lists are written "a,b,c"; pydantic-settings would otherwise expect JSON.
+    if isinstance(value, str):
+        return [item.strip() for item in value.split(",") if item.strip()]
+    return value
+
+
+class Settings(BaseSettings):
+    """Everything the API, the store and the workers need to know about their surroundings."""
+
+    model_config = SettingsConfigDict(env_prefix="TUBES_", extra="ignore", frozen=True)
+
+    database_url: str | None = Field(
+        default=None,
+        validation_alias=AliasChoices("DATABASE_URL", "TUBES_DATABASE_URL"),
+        description="SQLAlchemy URL of the job store; default: a SQLite file in data_dir.",
+    )
+    redis_url: str | None = Field(
+        default=None,
+        validation_alias=AliasChoices("REDIS_URL", "TUBES_REDIS_URL"),
+        description="Redis URL for the Celery broker and result backend; unset = embedded broker.",
+    )
+    data_dir: Path = Field(default=Path("var"), description="Where the embedded SQLite files live.")
+
+    api_keys: Annotated[list[str], NoDecode] = Field(
+        default_factory=list, description="Comma-separated API keys accepted as Authorization: Bearer."
+    )
+    read_requires_key: bool = Field(default=False, description="Also require a key for GET endpoints.")
+    cors_origins: Annotated[list[str], NoDecode] = Field(default_factory=list)
+
+    max_budget: int = Field(default=2_000_000, ge=1, description="Cap on simulations per job.")
+    max_body_bytes: int = Field(default=1_048_576, ge=1024, description="Largest accepted request body.")
+
+    heartbeat_interval_s: float = Field(default=5.0, gt=0)
+    heartbeat_timeout_s: float = Field(default=60.0, gt=0, description="Running job presumed dead after.")
+    sweep_interval_s: float = Field(default=10.0, ge=0, description="0 disables the sweeper.")
+    max_attempts: int = Field(default=3, ge=1, description="Runs of one job before it is failed.")
+    redispatch_queued_after_s: float = Field(
+        default=600.0, gt=0, description="Re-send a job still queued after this long (lost message)."
+    )
+    task_time_limit_s: int = Field(default=6 * 3600, ge=10, description="Hard limit of one task.")
+    queue: str = Field(default="tubes", min_length=1, description="Celery queue name.")
+    embedded_worker: bool | None = Field(
+        default=None, description="Start a worker inside `tubes serve`; default: only without REDIS_URL."
+    )
+    worker_concurrency: int | None = Field(default=None, ge=1)
+
+    @field_validator("api_keys", "cors_origins", mode="before")
+    @classmethod
+    def _lists_from_commas(cls, value: Any) -> Any:
+        return _split_commas(value)
+
+    @property
+    def embedded(self) -> bool:
+        """True when no broker server is configured and the SQLite broker is used."""
+        return not self.redis_url
+
+    @property
+    def store_url(self) -> str:
+        return self.database_url or f"sqlite:///{self.data_dir.resolve() / 'tubes.sqlite'}"
+
+    @property
+    def broker_url(self) -> str:
+        # kombu's SQLAlchemy transport on a SQLite file: a broker that needs no server.
+        return self.redis_url or f"sqla+sqlite:///{self.data_dir.resolve() / 'broker.sqlite'}"
+
+    @property
+    def result_backend(self) -> str:
+        return self.redis_url or f"db+sqlite:///{self.data_dir.resolve() / 'results.sqlite'}"
+
+    @property
+    def run_embedded_worker(self) -> bool:
+        return self.embedded if self.embedded_worker is None else self.embedded_worker
+
+
+def get_settings(**overrides: Any) -> Settings:
+    """Build settings from the environment; keyword overrides win (used by tests and the CLI)."""
+    return Settings(**overrides)
+
+
+def ensure_api_keys(settings: Settings) -> tuple[Settings, str | None]:
+    """Return settings that hold at least one API key, and the key generated for this run if any.
+
+    With no key configured, writes must still be protected, so a random key is made up and the
+    caller prints it once.
+    """
+    if settings.api_keys:
+        return settings, None
+    key = secrets.token_urlsafe(24)
+    return settings.model_copy(update={"api_keys": [key]}), key

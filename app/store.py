@@ -1,0 +1,489 @@
+"""The durable job store: the database row of a job is the source of truth for its state.
+
+SQLAlchemy 2; a SQLite file by default, PostgreSQL (or anything SQLAlchemy speaks) by URL. Every state
+change is one conditional UPDATE (compare-and-set on the status), so API threads, worker processes on
+several machines and the sweeper can race without a lock service: whoever loses the race sees
+``rowcount == 0`` and backs off.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from datetime import UTC, datetime, timedelta
+from typing import Any
+
+from sqlalchemy import (
+    JSON,
+    DateTime,
+    Dialect,
+    Float,
+    ForeignKey,
+    Integer,
+    String,
+    Text,
+    TypeDecorator,
+    UniqueConstraint,
+    case,
+    create_engine,
+    event,
+    func,
+    select,
+    text,
+    update,
+)
+from sqlalchemy.engine import Engine
+from sqlalchemy.exc import IntegrityError, OperationalError, ProgrammingError
+from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sessionmaker
+
+STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
+ACTIVE = ("queued", "running")
+FINAL = ("succeeded", "failed", "cancelled")
+
+
+def utcnow() -> datetime:
+    return datetime.now(UTC)
+
+
+class UTCDateTime(TypeDecorator[datetime]):
+    """Timezone-aware UTC datetimes on every backend (SQLite drops the zone otherwise)."""
+
+    impl = DateTime(timezone=True)
+    cache_ok = True
+
+    def process_bind_param(self, value: datetime | None, dialect: Dialect) -> datetime | None:
+        if value is None:
+            return None
+        value = value if value.tzinfo else value.replace(tzinfo=UTC)
+        return value.astimezone(UTC).replace(tzinfo=None) if dialect.name == "sqlite" else value
+
+    def process_result_value(self, value: datetime | None, dialect: Dialect) -> datetime | None:
+        if value is None:
+            return None
+        return value.replace(tzinfo=UTC) if value.tzinfo is None else value.astimezone(UTC)
+
+
+class Base(DeclarativeBase):
+    pass
+
+
+class JobRow(Base):
+    __tablename__ = "tubes_jobs"
+    __table_args__ = (UniqueConstraint("owner", "idempotency_key", name="uq_tubes_jobs_idempotency"),)
+
+    id: Mapped[str] = mapped_column(String(36), primary_key=True)
+    kind: Mapped[str] = mapped_column(String(16), index=True)
+    status: Mapped[str] = mapped_column(String(16), index=True)
+    stage: Mapped[str] = mapped_column(String(64), default="queued")
+    progress: Mapped[float] = mapped_column(Float, default=0.0)
+    attempts: Mapped[int] = mapped_column(Integer, default=0)
+    worker: Mapped[str | None] = mapped_column(String(200))
+    owner: Mapped[str | None] = mapped_column(String(64))
+    idempotency_key: Mapped[str | None] = mapped_column(String(200))
+    request_hash: Mapped[str | None] = mapped_column(String(64))
+    budget: Mapped[int | None] = mapped_column(Integer)
+    simulations_used: Mapped[int | None] = mapped_column(Integer)
+    error: Mapped[str | None] = mapped_column(Text)
+    task_ids: Mapped[list[str] | None] = mapped_column(JSON)
+    # Large JSON columns are deferred so that status polls never read them.
+    spec: Mapped[dict[str, Any]] = mapped_column(JSON, deferred=True)
+    result: Mapped[dict[str, Any] | None] = mapped_column(JSON, deferred=True)
+    summary: Mapped[dict[str, Any] | None] = mapped_column(JSON, deferred=True)
+    has_result: Mapped[bool] = mapped_column(default=False)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime, index=True)
+    dispatched_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+    started_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+    heartbeat_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+    finished_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+
+
+class JobPartRow(Base):
+    """One fanned-out piece of a job (a tube subproblem): its progress and its result once done."""
+
+    __tablename__ = "tubes_job_parts"
+
+    job_id: Mapped[str] = mapped_column(ForeignKey("tubes_jobs.id", ondelete="CASCADE"), primary_key=True)
+    idx: Mapped[int] = mapped_column(Integer, primary_key=True)
+    progress: Mapped[float] = mapped_column(Float, default=0.0)
+    result: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    updated_at: Mapped[datetime] = mapped_column(UTCDateTime)
+
+
+@dataclass(frozen=True)
+class JobRecord:
+    """A detached snapshot of one job (safe to hand across threads and processes)."""
+
+    id: str
+    kind: str
+    status: str
+    stage: str
+    progress: float
+    attempts: int
+    created_at: datetime
+    worker: str | None = None
+    budget: int | None = None
+    simulations_used: int | None = None
+    error: str | None = None
+    has_result: bool = False
+    dispatched_at: datetime | None = None
+    started_at: datetime | None = None
+    heartbeat_at: datetime | None = None
+    finished_at: datetime | None = None
+    task_ids: list[str] = field(default_factory=list)
+    idempotency_key: str | None = None
+    request_hash: str | None = None
+    spec: dict[str, Any] | None = None
+    result: dict[str, Any] | None = None
+    summary: dict[str, Any] | None = None
+
+
+_LIGHT_FIELDS = (
+    "id", "kind", "status", "stage", "progress", "attempts", "created_at", "worker", "budget",
+    "simulations_used", "error", "has_result", "dispatched_at", "started_at", "heartbeat_at",
+    "finished_at", "idempotency_key", "request_hash",
+)  # fmt: skip
+_LIGHT_COLUMNS = tuple(getattr(JobRow, name) for name in _LIGHT_FIELDS) + (JobRow.task_ids,)
+
+
+def _record_from_light(row: Sequence[Any]) -> JobRecord:
+    values = dict(zip(_LIGHT_FIELDS, row, strict=False))
+    return JobRecord(**values, task_ids=list(row[len(_LIGHT_FIELDS)] or []))
+
+
+class IdempotencyConflict(Exception):
+    """The idempotency key was used before with a different request body."""
+
+    def __init__(self, job: JobRecord) -> None:
+        super().__init__(f"idempotency key already used for job {job.id} with a different request")
+        self.job = job
+
+
+def _sqlite_pragmas(dbapi_connection: Any, _record: Any) -> None:
+    # WAL lets the API read while a worker writes; busy_timeout turns lock contention into waiting.
+    cursor = dbapi_connection.cursor()
+    cursor.execute("PRAGMA journal_mode=WAL")
+    cursor.execute("PRAGMA busy_timeout=30000")
+    cursor.execute("PRAGMA synchronous=NORMAL")
+    cursor.execute("PRAGMA foreign_keys=ON")
+    cursor.close()
+
+
+def make_engine(url: str) -> Engine:
+    """An engine for the store URL, with the SQLite settings that make it safe for several processes."""
+    if url.startswith("sqlite"):
+        path = url.split("///", 1)[-1]
+        if path and path != ":memory:":
+            from pathlib import Path
+
+            Path(path).parent.mkdir(parents=True, exist_ok=True)
+        engine = create_engine(url, connect_args={"timeout": 30, "check_same_thread": False})
+        event.listen(engine, "connect", _sqlite_pragmas)
+        return engine
+    return create_engine(url, pool_pre_ping=True, pool_size=10, max_overflow=20)
+
+
+class JobStore:
+    """All reads and writes of job state. Methods are short transactions; no ORM objects leak out."""
+
+    def __init__(self, url: str) -> None:
+        self.url = url
+        self.engine = make_engine(url)
+        self._sessions = sessionmaker(self.engine, expire_on_commit=False)
+
+    # -- plumbing ---------------------------------------------------------------------------------
+    @contextmanager
+    def _session(self) -> Iterator[Session]:
+        with self._sessions.begin() as session:
+            yield session
+
+    def create_schema(self) -> None:
+        """Create the tables if absent (idempotent; tolerates another process doing the same)."""
+        for attempt in range(5):
+            try:
+                Base.metadata.create_all(self.engine)
+                return
+            except (IntegrityError, ProgrammingError, OperationalError):
+                # Two processes creating the same table at once: the loser retries and finds it.
+                if attempt == 4:
+                    raise
+                time.sleep(0.2 * (attempt + 1))
+
+    def dispose(self) -> None:
+        self.engine.dispose()
+
+    def ping(self) -> None:
+        """Raise if the database does not answer."""
+        with self.engine.connect() as conn:
+            conn.execute(text("SELECT 1"))
+
+    # -- creation and reads -----------------------------------------------------------------------
+    def create_job(
+        self,
+        job_id: str,
+        kind: str,
+        spec: dict[str, Any],
+        *,
+        budget: int | None = None,
+        owner: str | None = None,
+        idempotency_key: str | None = None,
+        request_hash: str | None = None,
+    ) -> tuple[JobRecord, bool]:
+        """Insert a queued job; with an idempotency key already used by this owner, return that job.
+
+        Returns the record and whether it was created now.
+        """
+        if idempotency_key is not None:
+            existing = self._find_idempotent(owner, idempotency_key)
+            if existing is not None:
+                return self._check_same_request(existing, request_hash), False
+        row = JobRow(
+            id=job_id, kind=kind, status="queued", stage="queued", progress=0.0, attempts=0,
+            spec=spec, budget=budget, owner=owner, idempotency_key=idempotency_key,
+            request_hash=request_hash, has_result=False, created_at=utcnow(),
+        )  # fmt: skip
+        try:
+            with self._session() as session:
+                session.add(row)
+        except IntegrityError:
+            # A concurrent POST with the same key won the insert: answer with its job.
+            existing = self._find_idempotent(owner, idempotency_key) if idempotency_key else None
+            if existing is None:
+                raise
+            return self._check_same_request(existing, request_hash), False
+        record = self.get_job(job_id, full=False)
+        assert record is not None
+        return record, True
+
+    @staticmethod
+    def _check_same_request(job: JobRecord, request_hash: str | None) -> JobRecord:
+        if request_hash is not None and job.request_hash not in (None, request_hash):
+            raise IdempotencyConflict(job)
+        return job
+
+    def _find_idempotent(self, owner: str | None, key: str) -> JobRecord | None:
+        stmt = select(*_LIGHT_COLUMNS).where(JobRow.idempotency_key == key)
+        stmt = stmt.where(JobRow.owner.is_(None) if owner is None else JobRow.owner == owner)
+        with self._session() as session:
+            row = session.execute(stmt).first()
+        return _record_from_light(row) if row else None
+
+    def get_job(self, job_id: str, *, full: bool = True) -> JobRecord | None:
+        """The job, with spec, result and summary when ``full`` (the default), else without them."""
+        with self._session() as session:
+            row = session.execute(select(*_LIGHT_COLUMNS).where(JobRow.id == job_id)).first()
+            if row is None:
+                return None
+            record = _record_from_light(row)
+            if not full:
+                return record
+            spec, result, summary = session.execute(
+                select(JobRow.spec, JobRow.result, JobRow.summary).where(JobRow.id == job_id)
+            ).one()
+        return JobRecord(**{**record.__dict__, "spec": spec, "result": result, "summary": summary})
+
+    def get_spec(self, job_id: str) -> dict[str, Any] | None:
+        with self._session() as session:
+            return session.execute(select(JobRow.spec).where(JobRow.id == job_id)).scalar_one_or_none()
+
+    def list_jobs(
+        self, *, status: str | None = None, kind: str | None = None, limit: int = 50, offset: int = 0
+    ) -> tuple[list[JobRecord], int]:
+        """A page of jobs, newest first, and the total count matching the filters."""
+        filters = []
+        if status is not None:
+            filters.append(JobRow.status == status)
+        if kind is not None:
+            filters.append(JobRow.kind == kind)
+        with self._session() as session:
+            total = session.execute(select(func.count()).select_from(JobRow).where(*filters)).scalar_one()
+            rows = session.execute(
+                select(*_LIGHT_COLUMNS)
+                .where(*filters)
+                .order_by(JobRow.created_at.desc(), JobRow.id)
+                .limit(limit)
+                .offset(offset)
+            ).all()
+        return [_record_from_light(r) for r in rows], int(total)
+
+    # -- transitions ------------------------------------------------------------------------------
+    def _update(self, job_id: str, where: Sequence[Any], **values: Any) -> bool:
+        with self._session() as session:
+            res = session.execute(update(JobRow).where(JobRow.id == job_id, *where).values(**values))
+        return bool(res.rowcount)  # type: ignore[attr-defined]
+
+    def mark_dispatched(self, job_id: str, task_ids: list[str]) -> None:
+        self._update(job_id, [], dispatched_at=utcnow(), task_ids=task_ids)
+
+    def add_task_ids(self, job_id: str, task_ids: list[str]) -> None:
+        """Remember more Celery task ids (fanned-out parts) so that a cancel can revoke them."""
+        with self._session() as session:
+            row = session.get(JobRow, job_id, with_for_update=True)
+            if row is not None:
+                row.task_ids = [*(row.task_ids or []), *task_ids]
+
+    def claim(self, job_id: str, worker: str, *, stale_after_s: float, max_attempts: int) -> JobRecord | None:
+        """Take a job for running, atomically: from queued, or from running whose heartbeat stopped.
+
+        Returns the full record when this caller now owns the job, None when someone else does, the
+        job is finished, or it has used up its attempts (it is then failed).
+        """
+        now = utcnow()
+        stale_before = now - timedelta(seconds=stale_after_s)
+        takeable = (JobRow.status == "queued") | (
+            (JobRow.status == "running") & (JobRow.heartbeat_at < stale_before)
+        )
+        exhausted = self._update(
+            job_id,
+            [takeable, JobRow.attempts >= max_attempts],
+            status="failed", stage="failed", finished_at=now,
+            error=f"gave up after {max_attempts} attempts (worker lost each time)",
+        )  # fmt: skip
+        if exhausted:
+            return None
+        claimed = self._update(
+            job_id,
+            [takeable, JobRow.attempts < max_attempts],
+            status="running", stage="starting", attempts=JobRow.attempts + 1, worker=worker,
+            started_at=now, heartbeat_at=now,
+        )  # fmt: skip
+        return self.get_job(job_id) if claimed else None
+
+    def heartbeat(self, job_id: str) -> str | None:
+        """Record that the worker is alive; returns the job's status (so a worker sees a cancel)."""
+        self._update(job_id, [JobRow.status == "running"], heartbeat_at=utcnow())
+        return self.status(job_id)
+
+    def status(self, job_id: str) -> str | None:
+        with self._session() as session:
+            return session.execute(select(JobRow.status).where(JobRow.id == job_id)).scalar_one_or_none()
+
+    def report_progress(self, job_id: str, fraction: float, stage: str) -> bool:
+        """Store progress; it never goes backwards, even when a re-run starts again from zero."""
+        fraction = min(max(float(fraction), 0.0), 1.0)
+        return self._update(
+            job_id,
+            [JobRow.status == "running"],
+            progress=case((JobRow.progress < fraction, fraction), else_=JobRow.progress),
+            stage=stage[:64],
+            heartbeat_at=utcnow(),
+        )
+
+    def succeed(
+        self,
+        job_id: str,
+        result: dict[str, Any],
+        *,
+        summary: dict[str, Any] | None = None,
+        simulations_used: int | None = None,
+    ) -> bool:
+        return self._update(
+            job_id,
+            [JobRow.status == "running"],
+            status="succeeded", stage="done", progress=1.0, result=result, summary=summary,
+            has_result=True, simulations_used=simulations_used, finished_at=utcnow(), error=None,
+        )  # fmt: skip
+
+    def fail(self, job_id: str, error: str) -> bool:
+        return self._update(
+            job_id,
+            [JobRow.status.in_(ACTIVE)],
+            status="failed", stage="failed", error=error[:4000], finished_at=utcnow(),
+        )  # fmt: skip
+
+    def cancel(self, job_id: str) -> JobRecord | None:
+        """Mark a queued or running job cancelled; returns the record after the attempt (None: unknown)."""
+        self._update(
+            job_id,
+            [JobRow.status.in_(ACTIVE)],
+            status="cancelled", stage="cancelled", finished_at=utcnow(),
+        )  # fmt: skip
+        return self.get_job(job_id, full=False)
+
+    # -- recovery ---------------------------------------------------------------------------------
+    def sweep(
+        self, *, stale_after_s: float, max_attempts: int, redispatch_after_s: float
+    ) -> tuple[list[str], list[str]]:
+        """Find jobs whose worker died and jobs whose message was lost.
+
+        A running job with a stale heartbeat goes back to queued (or is failed if it has used its
+        attempts); a job queued for too long is only re-sent. Both lists are ids the caller must
+        dispatch again; a duplicate message is harmless because :meth:`claim` lets one runner win.
+        """
+        now = utcnow()
+        stale_before = now - timedelta(seconds=stale_after_s)
+        with self._session() as session:
+            dead = session.execute(
+                select(JobRow.id, JobRow.attempts).where(
+                    JobRow.status == "running", JobRow.heartbeat_at < stale_before
+                )
+            ).all()
+            lost = session.execute(
+                select(JobRow.id).where(
+                    JobRow.status == "queued",
+                    JobRow.dispatched_at < now - timedelta(seconds=redispatch_after_s),
+                )
+            ).scalars().all()
+        requeued: list[str] = []
+        for job_id, attempts in dead:
+            stale = [JobRow.status == "running", JobRow.heartbeat_at < stale_before]
+            if attempts >= max_attempts:
+                self._update(
+                    job_id, stale, status="failed", stage="failed", finished_at=now,
+                    error=f"gave up after {attempts} attempts (worker lost each time)",
+                )  # fmt: skip
+            elif self._update(job_id, stale, status="queued", stage="requeued", worker=None):
+                requeued.append(job_id)
+        return requeued, list(lost)
+
+    # -- fanned-out parts -------------------------------------------------------------------------
+    def init_parts(self, job_id: str, count: int) -> None:
+        """Create part rows 0..count-1 that do not exist yet (a re-run keeps finished parts)."""
+        with self._session() as session:
+            have = set(session.execute(select(JobPartRow.idx).where(JobPartRow.job_id == job_id)).scalars())
+            now = utcnow()
+            session.add_all(
+                JobPartRow(job_id=job_id, idx=i, progress=0.0, result=None, updated_at=now)
+                for i in range(count)
+                if i not in have
+            )
+
+    def part_results(self, job_id: str) -> dict[int, dict[str, Any]]:
+        with self._session() as session:
+            rows = session.execute(
+                select(JobPartRow.idx, JobPartRow.result).where(
+                    JobPartRow.job_id == job_id, JobPartRow.result.is_not(None)
+                )
+            ).all()
+        return {int(idx): result for idx, result in rows}
+
+    def part_result(self, job_id: str, idx: int) -> dict[str, Any] | None:
+        with self._session() as session:
+            return session.execute(
+                select(JobPartRow.result).where(JobPartRow.job_id == job_id, JobPartRow.idx == idx)
+            ).scalar_one_or_none()
+
+    def report_part_progress(
+        self, job_id: str, idx: int, fraction: float, stage: str, *, base: float, weight: float, count: int
+    ) -> None:
+        """Store one part's progress and lift the job's to base + weight * mean(part progress)."""
+        fraction = min(max(float(fraction), 0.0), 1.0)
+        with self._session() as session:
+            session.execute(
+                update(JobPartRow)
+                .where(JobPartRow.job_id == job_id, JobPartRow.idx == idx, JobPartRow.progress < fraction)
+                .values(progress=fraction, updated_at=utcnow())
+            )
+            total = session.execute(
+                select(func.coalesce(func.sum(JobPartRow.progress), 0.0)).where(JobPartRow.job_id == job_id)
+            ).scalar_one()
+        self.report_progress(job_id, base + weight * float(total) / max(count, 1), stage)
+
+    def save_part(self, job_id: str, idx: int, result: dict[str, Any]) -> None:
+        with self._session() as session:
+            session.execute(
+                update(JobPartRow)
+                .where(JobPartRow.job_id == job_id, JobPartRow.idx == idx)
+                .values(result=result, progress=1.0, updated_at=utcnow())
+            )
