@@ -144,7 +144,7 @@ _LIGHT_FIELDS = (
     "simulations_used", "error", "has_result", "dispatched_at", "started_at", "heartbeat_at",
     "finished_at", "idempotency_key", "request_hash",
 )  # fmt: skip
-_LIGHT_COLUMNS = tuple(getattr(JobRow, name) for name in _LIGHT_FIELDS) + (JobRow.task_ids,)
+_LIGHT_COLUMNS = (*(getattr(JobRow, name) for name in _LIGHT_FIELDS), JobRow.task_ids)
 
 
 def _record_from_light(row: Sequence[Any]) -> JobRecord:
@@ -152,7 +152,7 @@ def _record_from_light(row: Sequence[Any]) -> JobRecord:
     return JobRecord(**values, task_ids=list(row[len(_LIGHT_FIELDS)] or []))
 
 
-class IdempotencyConflict(Exception):
+class IdempotencyConflictError(Exception):
     """The idempotency key was used before with a different request body."""
 
     def __init__(self, job: JobRecord) -> None:
@@ -259,7 +259,7 @@ class JobStore:
     @staticmethod
     def _check_same_request(job: JobRecord, request_hash: str | None) -> JobRecord:
         if request_hash is not None and job.request_hash not in (None, request_hash):
-            raise IdempotencyConflict(job)
+            raise IdempotencyConflictError(job)
         return job
 
     def _find_idempotent(self, owner: str | None, key: str) -> JobRecord | None:
@@ -419,12 +419,16 @@ class JobStore:
                     JobRow.status == "running", JobRow.heartbeat_at < stale_before
                 )
             ).all()
-            lost = session.execute(
-                select(JobRow.id).where(
-                    JobRow.status == "queued",
-                    JobRow.dispatched_at < now - timedelta(seconds=redispatch_after_s),
+            lost = (
+                session.execute(
+                    select(JobRow.id).where(
+                        JobRow.status == "queued",
+                        JobRow.dispatched_at < now - timedelta(seconds=redispatch_after_s),
+                    )
                 )
-            ).scalars().all()
+                .scalars()
+                .all()
+            )
         requeued: list[str] = []
         for job_id, attempts in dead:
             stale = [JobRow.status == "running", JobRow.heartbeat_at < stale_before]
