@@ -1,0 +1,19 @@
+"""Framework-free numeric core: atmosphere, wind, the 9-DOF model, batch integration, uncertainty.
+
+Imports nothing from `app` outside `app.engine`, and no web, queue or database framework.
+"""
+
+from app.engine.case import Case, UncertainParameter, load_case
+from app.engine.errors import CaseError
+from app.engine.simulation import BatchResult, Trajectory, simulate, simulate_batch
+
+__all__ = [
+    "BatchResult",
+    "Case",
+    "CaseError",
+    "Trajectory",
+    "UncertainParameter",
+    "load_case",
+    "simulate",
+    "simulate_batch",
+]
