@@ -106,6 +106,22 @@ def canopy_radius_m(drag_area_m2: float) -> float:
 
 
 @nb.njit(cache=True)
+def canopy_added_mass(
+    added_mass_coeff: float, transverse_ratio: float, density_kg_m3: float, drag_area_m2: float
+) -> tuple[float, float, float]:
+    """Added mass of an inflated canopy: axial a11 (kg), transverse a33 (kg), rotational a66 (kg m^2).
+
+    a11 = ka rho (2/3) pi R^3, the fluid of a hemispheroid of radius R = height R (RocketPy's form),
+    so it scales with the local air density; a33 = ratio * a11; a66 = a33 R^2 / 5, the order of a
+    solid of that size (small next to a33 * riser_length^2, which the hinge geometry adds).
+    """
+    radius = canopy_radius_m(drag_area_m2)
+    a11 = added_mass_coeff * density_kg_m3 * (2.0 / 3.0) * math.pi * radius**3
+    a33 = transverse_ratio * a11
+    return a11, a33, 0.2 * a33 * radius * radius
+
+
+@nb.njit(cache=True)
 def quat_to_dcm(q: npt.NDArray[np.float64], C: npt.NDArray[np.float64]) -> None:
     """Fill C (3x3) with the body->world rotation of the unit quaternion q = (w, x, y, z)."""
     w, x, y, z = q[0], q[1], q[2], q[3]
@@ -317,9 +333,7 @@ def rhs(
     a33 = 0.0
     a66 = 0.0
     if P[P_ADDED_MASS_ON] > 0.5 and cds > 0.0:
-        a11 = stage[S_ADDED_MASS_COEFF] * rho_p * (2.0 / 3.0) * math.pi * radius**3
-        a33 = stage[S_TRANSVERSE_RATIO] * a11
-        a66 = 0.2 * a33 * radius * radius
+        a11, a33, a66 = canopy_added_mass(stage[S_ADDED_MASS_COEFF], stage[S_TRANSVERSE_RATIO], rho_p, cds)
     # F_am = -A (C^T a_o + dw x rho + cen_p - wdot - w x v_r) - w x (A v_r); the part without unknowns:
     wxv = _cross(wp0, wp1, wp2, vr0, vr1, vr2)
     g0 = cen_p[0] - wdot_b[0] - wxv[0]
