@@ -46,7 +46,7 @@ def run_history(case: Case, y0: np.ndarray | None = None, rows: int = 400_000):
     levels = np.array([case.ground_altitude_m])
     crossings = np.full((1, NX), np.nan)
     hist = np.empty((rows, NH))
-    status, steps, _, n = integrate_one(
+    status, _, _, n = integrate_one(
         start,
         inp.params[0],
         inp.stages[0],
@@ -150,6 +150,7 @@ def test_small_swing_period_matches_the_linearised_pendulum() -> None:
         w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
     ]
     status, hist, _ = run_history(case, y0)
+    assert status == STATUS_TIMEOUT  # swung for the whole 20 s
     C = np.empty((3, 3))
     north = np.empty(len(hist))
     for i, row in enumerate(hist):
