@@ -603,6 +603,7 @@
       status.textContent = job.status || "?";
       status.className = "status " + (job.status || "");
       li.querySelector(".bar > div").style.width = (100 * progress).toFixed(1) + "%";
+      li.setAttribute("data-progress", progress.toFixed(3));
       li.querySelector(".bar").title = (100 * progress).toFixed(0) + " %";
       li.querySelector(".job-stage").textContent = (job.status === "running" || job.status === "queued")
         ? (100 * progress).toFixed(0) + " %" + (job.stage ? " · " + job.stage : "") : (job.stage || "");
