@@ -240,7 +240,7 @@
 
     var polygons = features.filter(function (f) {
       var k = kindOf(f);
-      return (k === "ring" || k === "hull") && f.geometry.type === "Polygon";
+      return (k === "ring" || k === "hull") && (f.geometry.type === "Polygon" || f.geometry.type === "MultiPolygon");
     });
     var alts = polygons.map(function (f) { return Number((f.properties || {}).altitude_m); }).filter(isFinite);
     var low = Math.min.apply(null, alts.concat([Infinity])), high = Math.max.apply(null, alts.concat([-Infinity]));
@@ -253,10 +253,18 @@
       var alt = Number(props.altitude_m);
       var hull = kindOf(f) === "hull";
       var colour = colourAt(isFinite(alt) ? alt : low, low, high);
-      var coords = openRing(f.geometry.coordinates[0]);
-      var area = isFinite(props.ring_area_m2) && props.ring_area_m2 !== null ? props.ring_area_m2 : ringArea(coords);
+      // A MultiPolygon (a cloud hull in pieces) is drawn whole but never interpolated.
+      var multi = f.geometry.type === "MultiPolygon";
+      var exteriors = (multi ? f.geometry.coordinates : [f.geometry.coordinates]).map(function (poly) {
+        return openRing(poly[0]);
+      });
+      var coords = exteriors[0];
+      var area = isFinite(props.ring_area_m2) && props.ring_area_m2 !== null ? props.ring_area_m2
+        : exteriors.reduce(function (sum, ring) { return sum + ringArea(ring); }, 0);
       var label = isFinite(alt) ? fmtAlt(alt) : "ring";
-      var layer = L.polygon(toLatLngs(coords), {
+      // Leaflet reads [[ring], [ring]] as several polygons but [ring, ring] as one with a hole.
+      var latlngs = multi ? exteriors.map(function (r) { return [toLatLngs(r)]; }) : toLatLngs(coords);
+      var layer = L.polygon(latlngs, {
         color: colour, weight: 2, fillColor: colour, fillOpacity: 0.12,
         dashArray: hull ? "4 4" : null,
         className: hull ? "tube-hull" : "tube-ring",
@@ -271,7 +279,7 @@
       res.all.push(layer);
       res.ringLayers.push(layer);
       legendRows.push({ colour: colour, label: label + (hull ? " (hull)" : "") });
-      if (!hull && isFinite(alt)) res.rings.push({ alt: alt, coords: coords, area: area, colour: colour });
+      if (!hull && !multi && isFinite(alt)) res.rings.push({ alt: alt, coords: coords, area: area, colour: colour });
 
       // One toggle per altitude, with the legend's swatch next to it.
       var box = el("input", { type: "checkbox", "data-altitude": String(alt) });
@@ -444,7 +452,7 @@
       var input = el("input", { type: "number", min: "0", step: "any", "data-index": String(i),
         "aria-label": u.name + " half width" });
       input.value = u.half_width;
-      var opt = el("input", { type: "checkbox", "data-name": u.name, "aria-label": "optimise " + u.name });
+      var opt = el("input", { type: "checkbox", "data-name": u.name, "aria-label": "vary " + u.name });
       opt.checked = chosen.has(u.name);
       tbody.appendChild(el("tr", {}, [
         el("td", { text: u.name + (u.unit ? " (" + u.unit + ")" : ""), title: u.distribution || "" }),
@@ -515,7 +523,7 @@
     var job = Object.assign({}, spec.job || {});
     job.altitudes_m = numbers("job-altitudes", "Ring altitudes", {});
     [["budget", "job-budget", "Budget", 1], ["seed", "job-seed", "Seed", 0], ["n", "job-n", "Monte Carlo n", 1],
-     ["population", "job-population", "Population", 2], ["generations", "job-generations", "Generations", 1]
+     ["population", "job-population", "Population", 4], ["generations", "job-generations", "Generations", 1]
     ].forEach(function (f) {
       var v = integer(f[1], f[2], f[3]);
       if (v === undefined) delete job[f[0]]; else job[f[0]] = v;
