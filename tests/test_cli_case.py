@@ -33,7 +33,8 @@ def test_simulate_writes_csv_and_geojson(tmp_path: Path) -> None:
     summary = json.loads(res.output)
     assert summary["status"] == "landed"
     assert [a["altitude_m"] for a in summary["at_altitudes"]] == [9000.0, 5000.0]
-    rows = list(csv.DictReader(open(tmp_path / "trajectory.csv")))
+    with open(tmp_path / "trajectory.csv") as fh:
+        rows = list(csv.DictReader(fh))
     assert float(rows[-1]["altitude_m"]) <= 1000.0 + 1e-6 < float(rows[0]["altitude_m"])
     fc = json.loads((tmp_path / "trajectory.geojson").read_text())
     line = fc["features"][0]["geometry"]
