@@ -162,6 +162,9 @@ def integrate_one(
     n_steps = 0
     n_rhs = 1
     n_hist = 0
+    # Error of the last accepted step, for the PI step controller (Gustafsson): at the stability
+    # limit of the stiff canopy modes a plain controller oscillates and rejects many steps.
+    err_prev = 1e-4
     if not rhs(t, y, P, stages[0], t_stage, packed, wind_alt_m, wind_east_mps, wind_north_mps, Cc, Cp, M, b, k1):
         return STATUS_SINGULAR, 0, n_rhs, 0
     com0 = capsule_com(y, lc)
@@ -293,7 +296,9 @@ def integrate_one(
             n_rhs += 1
             h = min(h, 0.01)
 
-        fac = 5.0 if enorm == 0.0 else min(5.0, max(0.2, 0.9 * enorm**-0.2))
+        e_now = max(enorm, 1e-10)
+        fac = min(5.0, max(0.2, 0.9 * e_now**-0.14 * err_prev**0.08))
+        err_prev = e_now
         h *= fac
 
 
