@@ -42,9 +42,11 @@ from app.engine.sampling import (
 Progress = Callable[[float, str], None]
 VectorModel = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 
-#: Default screening: keep a parameter when its total index on the landing distance is >= 0.05.
-ST_THRESHOLD = 0.05
-#: ... or when it is needed to explain this share of the summed total indices (largest first).
+#: Default screening, per output: keep a parameter whose total index is >= 0.01 (its total effect
+#: carries >= 10 % of the output's standard deviation, so about that share of a linearised boundary
+#: shift; see docs/sensitivity.md for why variance shares understate boundary shares) ...
+ST_THRESHOLD = 0.01
+#: ... or that is needed to explain this share of the output's summed total indices (largest first).
 CUMULATIVE_SHARE = 0.95
 LANDING_OUTPUT = "landing_distance_m"
 
@@ -317,7 +319,8 @@ class SobolResult:
     indices : dict of str to SobolIndices
         Per output: ``landing_distance_m`` then ``east_m@H`` and ``north_m@H`` per altitude H.
     selected : tuple of str
-        Parameters the tube should optimise (the screening of the landing distance).
+        Parameters the tube should optimise: those kept by the screening of any output (the
+        landing distance, or an east/north displacement at any analysed altitude), in case order.
     seed : int
     rule : dict
         The screening rule used (threshold and cumulative share).
@@ -343,10 +346,17 @@ class SobolResult:
             "n_failed": self.n_failed,
             "seed": self.seed,
             "altitudes_m": list(self.altitudes_m),
-            "screening": {**self.rule, "output": LANDING_OUTPUT},
+            "screening": {**self.rule, "outputs": "any (union of the per-output selections)"},
             "selected": list(self.selected),
             "outputs": {name: idx.to_json() for name, idx in self.indices.items()},
         }
+
+
+def _union_selected(names: tuple[str, ...], indices: dict[str, SobolIndices]) -> tuple[str, ...]:
+    # The tube bounds positions at every altitude, not only the landing distance: a parameter that
+    # matters right after deployment (e.g. the flight path angle) must stay even if it fades out.
+    keep = {n for idx in indices.values() for n in idx.selected}
+    return tuple(n for n in names if n in keep)
 
 
 def output_name(kind: str, altitude_m: float) -> str:
@@ -456,7 +466,7 @@ def run_sobol(
         n_failed=n_failed,
         altitudes_m=alts,
         indices=indices,
-        selected=indices[LANDING_OUTPUT].selected,
+        selected=_union_selected(tuple(s.name for s in specs), indices),
         seed=seed,
         rule={"st_threshold": threshold, "cumulative_share": cumulative_share},
     )

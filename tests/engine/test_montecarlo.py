@@ -6,6 +6,7 @@ import json
 import math
 from dataclasses import dataclass
 from types import SimpleNamespace
+from typing import Any
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ import shapely
 from shapely.geometry import Polygon
 
 from app.engine.footprint import inside_ellipse
-from app.engine.montecarlo import build_geojson, resolve_altitudes, run_montecarlo
+from app.engine.montecarlo import MonteCarloResult, build_geojson, resolve_altitudes, run_montecarlo
 from app.engine.sampling import SamplingError
 
 
@@ -173,9 +174,7 @@ def test_geojson_is_rfc7946() -> None:
         got = kinds[alt]
         assert got.count("montecarlo_cloud") == 1 and got.count("ellipse") == 3
         assert {"convex_hull", "concave_hull", "nominal", "mean"} <= set(got)
-    probs = sorted(
-        f["properties"]["probability"] for f in doc["features"] if f["properties"]["kind"] == "ellipse"
-    )
+    probs = sorted(f["properties"]["probability"] for f in doc["features"] if f["properties"]["kind"] == "ellipse")
     assert probs == [0.5, 0.5, 0.95, 0.95, 0.9973, 0.9973]
 
 
@@ -214,3 +213,54 @@ def test_bad_input_names_fields() -> None:
 
 def test_resolve_altitudes_dedups_and_puts_ground_last() -> None:
     assert resolve_altitudes(fake_case(), [3000.0, 7000.0, 3000.0, 1000.0]) == (7000.0, 3000.0, 1000.0)
+
+
+# --- the real capsule -----------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def ce5_mc() -> tuple[Any, MonteCarloResult]:
+    from app.engine import load_case
+
+    case = load_case("ce5")
+    return case, run_montecarlo(case, 200, [9000.0, 5000.0], seed=12)
+
+
+def test_ce5_cloud_is_consistent_with_the_nominal_descent(ce5_mc: tuple[Any, MonteCarloResult]) -> None:
+    from app.engine import simulate
+
+    case, res = ce5_mc
+    traj = simulate(case)
+    # The nominal row of the batch is the same descent as a single nominal simulation.
+    assert res.landing.nominal_east_m == pytest.approx(traj.landing_east_m, abs=1.0)
+    assert res.landing.nominal_north_m == pytest.approx(traj.landing_north_m, abs=1.0)
+    assert res.n_failed == 0
+    # Every run that crossed 9 km also crossed 5 km and landed; the spread grows on the way down.
+    n_pts = [c.stats.n_points for c in res.clouds]
+    assert n_pts == sorted(n_pts) and n_pts[-1] == 200
+    areas = [res.convex_hull_area_m2(h) for h in res.altitudes_m]
+    assert areas == sorted(areas) and areas[0] > 0.0
+    # The nominal point sits inside its own cloud's hull at every altitude.
+    for c in res.clouds:
+        hull = Polygon(c.stats.convex_hull_m)
+        assert hull.contains(shapely.Point(c.nominal_east_m, c.nominal_north_m))
+
+
+def test_ce5_geojson_lands_near_the_case_origin(ce5_mc: tuple[Any, MonteCarloResult]) -> None:
+    case, res = ce5_mc
+    doc = res.to_geojson(case)
+    lon0, lat0 = case.deployment.longitude_deg, case.deployment.latitude_deg
+    for feat in doc["features"]:
+        if feat["geometry"]["type"] == "Polygon":
+            ring = np.asarray(feat["geometry"]["coordinates"][0])
+            # Drift of a few tens of km at most: about 0.5 deg in longitude at 42 N, less in latitude.
+            assert np.all(np.abs(ring[:, 0] - lon0) < 0.5) and np.all(np.abs(ring[:, 1] - lat0) < 0.3)
+            x, y = ring[:, 0], ring[:, 1]
+            assert np.sum(x[:-1] * y[1:] - x[1:] * y[:-1]) > 0.0
+
+
+def test_ce5_same_seed_same_cloud(ce5_mc: tuple[Any, MonteCarloResult]) -> None:
+    case, res = ce5_mc
+    again = run_montecarlo(case, 200, [9000.0, 5000.0], seed=12, chunk=64)
+    np.testing.assert_array_equal(again.east_m, res.east_m)
+    np.testing.assert_array_equal(again.north_m, res.north_m)

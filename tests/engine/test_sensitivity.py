@@ -138,13 +138,15 @@ def test_budget_is_checked_on_the_total_runs() -> None:
 def test_screening_rule() -> None:
     names = ["a", "b", "c", "d", "e"]
     # Only a passes 0.05, but b and c are needed to explain 95 % of the summed ST.
-    assert screen(names, np.array([0.9, 0.04, 0.03, 0.02, 0.01])) == ("a", "b", "c")
+    assert screen(names, np.array([0.9, 0.04, 0.03, 0.02, 0.01]), threshold=0.05) == ("a", "b", "c")
     # a alone explains 96.6 % of the sum, but b passes the 0.05 threshold.
-    assert screen(names, np.array([2.0, 0.06, 0.01, 0.0, 0.0])) == ("a", "b")
+    assert screen(names, np.array([2.0, 0.06, 0.01, 0.0, 0.0]), threshold=0.05) == ("a", "b")
+    # The default threshold (0.01) keeps small but non-negligible effects.
+    assert screen(names, np.array([2.0, 0.06, 0.01, 0.005, 0.0])) == ("a", "b", "c")
     st = np.array([0.6, 0.3, 0.06, 0.03, 0.01])
     assert screen(names, st, threshold=0.5, cumulative_share=0.5) == ("a",)
     # Negative noise counts as zero; nothing to explain selects nothing.
-    assert screen(names, np.array([0.9, -0.01, 0.0, 0.0, 0.1])) == ("a", "e")
+    assert screen(names, np.array([0.9, -0.01, 0.0, 0.005, 0.1])) == ("a", "e")
     assert screen(names, np.zeros(5)) == ()
 
 
@@ -216,3 +218,22 @@ def test_run_sobol_bad_input_names_fields() -> None:
     with pytest.raises(SamplingError) as err:
         run_sobol(case, 64, altitudes_m=[12000.0], simulate=fake_simulate)
     assert err.value.field == "altitudes_m[0]"
+
+
+def test_sobol_on_ce5_ranks_the_physics() -> None:
+    from app.engine import load_case
+
+    case = load_case("ce5")
+    res = run_sobol(case, 64, altitudes_m=[5000.0], seed=0)
+    assert res.n_failed == 0 and res.n_simulations == 64 * 12 + 1
+    land = res.indices[LANDING_OUTPUT]
+    names = list(land.names)
+    # A +-15 deg wind direction error swings a drift of about 14 km sideways (sigma ~ 1.2 km):
+    # nothing else in Table 1 moves the landing point that much.
+    assert names[int(np.argmax(land.ST))] == "wind_direction_deg"
+    # The wind blows towards the east-south-east, so the cross-wind (north) error is the direction's.
+    north = res.indices["north_m@1000"]
+    assert north.ST[names.index("wind_direction_deg")] > 0.5
+    # A 2 deg heading error only rotates the deployment velocity, which the drogue kills at once.
+    assert land.ST[names.index("heading_deg")] < 0.01
+    assert "wind_direction_deg" in res.selected and "heading_deg" not in res.selected
