@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import shapely
@@ -37,9 +38,23 @@ __all__ = [
     "convex_hull",
     "ellipse_from_cov",
     "inside_ellipse",
+    "json_safe",
     "ring_area_m2",
     "ring_to_polygon",
 ]
+
+
+def json_safe(value: Any) -> Any:
+    """Copy of a JSON-like tree with NaN/inf floats replaced by None (strict JSON has no NaN)."""
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    if isinstance(value, float | np.floating):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
 
 
 def chi2_2_quantile(probability: float) -> float:

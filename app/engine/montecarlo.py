@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from app.engine.footprint import CONCAVE_RATIO, CloudStats, cloud_stats, ring_to_polygon
+from app.engine.footprint import CONCAVE_RATIO, CloudStats, cloud_stats, json_safe, ring_to_polygon
 from app.engine.sampling import (
     Design,
     SamplingError,
@@ -222,20 +222,22 @@ class MonteCarloResult:
                 entry["east_m"] = np.round(c.east_m, 2).tolist()
                 entry["north_m"] = np.round(c.north_m, 2).tolist()
             alts.append(entry)
-        return {
-            "method": "montecarlo target shooting",
-            "n": self.n,
-            "n_simulations": self.n + 1,
-            "n_failed": self.n_failed,
-            "failed_u": self.u[self.failed].tolist(),
-            "seed": self.seed,
-            "design": self.design,
-            "parameter_names": list(self.parameter_names),
-            "varied": list(self.varied),
-            "altitudes_m": list(self.altitudes_m),
-            "concave_ratio": CONCAVE_RATIO,
-            "altitudes": alts,
-        }
+        return json_safe(
+            {
+                "method": "montecarlo target shooting",
+                "n": self.n,
+                "n_simulations": self.n + 1,
+                "n_failed": self.n_failed,
+                "failed_u": self.u[self.failed].tolist(),
+                "seed": self.seed,
+                "design": self.design,
+                "parameter_names": list(self.parameter_names),
+                "varied": list(self.varied),
+                "altitudes_m": list(self.altitudes_m),
+                "concave_ratio": CONCAVE_RATIO,
+                "altitudes": alts,
+            }
+        )
 
     def to_geojson(self, case: Any) -> dict[str, Any]:
         """RFC 7946 FeatureCollection in WGS84 [lon, lat]; see :func:`build_geojson`."""
@@ -337,7 +339,7 @@ def build_geojson(result: MonteCarloResult, to_lonlat: LonLat) -> dict[str, Any]
             geom = _polygon(to_lonlat, e.ring_m)
             if geom is not None:
                 features.append(_feature(geom, {**base, "kind": "ellipse", **e.to_json()}))
-    return {"type": "FeatureCollection", "features": features}
+    return {"type": "FeatureCollection", "features": json_safe(features)}
 
 
 def _chunk_size(n: int) -> int:

@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 from SALib.analyze import sobol as sobol_analyze
 from SALib.sample import sobol as sobol_sample
 
+from app.engine.footprint import json_safe
 from app.engine.sampling import (
     SamplingError,
     SeedLike,
@@ -75,9 +76,7 @@ def check_power_of_two(n: object, field: str = "n", budget: int | None = None, p
     count = check_count(n, field, minimum=2)
     if count & (count - 1):
         lower = 1 << (count.bit_length() - 1)
-        raise SamplingError(
-            field, f"must be a power of two for Sobol' sampling (e.g. {lower} or {2 * lower})"
-        )
+        raise SamplingError(field, f"must be a power of two for Sobol' sampling (e.g. {lower} or {2 * lower})")
     if budget is not None and count * per_base > budget:
         raise SamplingError(
             field,
@@ -125,17 +124,19 @@ class SobolIndices:
         def clean(a: NDArray[np.float64]) -> list[float | None]:
             return [None if not math.isfinite(v) else float(v) for v in a]
 
-        return {
-            "names": list(self.names),
-            "S1": clean(self.S1),
-            "S1_conf": clean(self.S1_conf),
-            "ST": clean(self.ST),
-            "ST_conf": clean(self.ST_conf),
-            "n_base": self.n_base,
-            "n_dropped": self.n_dropped,
-            "variance": self.variance,
-            "selected": list(self.selected),
-        }
+        return json_safe(
+            {
+                "names": list(self.names),
+                "S1": clean(self.S1),
+                "S1_conf": clean(self.S1_conf),
+                "ST": clean(self.ST),
+                "ST_conf": clean(self.ST_conf),
+                "n_base": self.n_base,
+                "n_dropped": self.n_dropped,
+                "variance": self.variance,
+                "selected": list(self.selected),
+            }
+        )
 
 
 def screen(
@@ -161,9 +162,7 @@ def screen(
     return tuple(n for i, n in enumerate(names) if i in keep)
 
 
-def sobol_unit_design(
-    k: int, n: int, seed: SeedLike = 0, calc_second_order: bool = False
-) -> NDArray[np.float64]:
+def sobol_unit_design(k: int, n: int, seed: SeedLike = 0, calc_second_order: bool = False) -> NDArray[np.float64]:
     """SALib's Saltelli/Sobol' design in the unit cube: N (k + 2) rows (2N (k + 1) with second order).
 
     Rows come in groups per base row j: A_j, A_B^1_j, ..., A_B^k_j, [B_A^i_j ...,] B_j.
@@ -338,18 +337,20 @@ class SobolResult:
 
     def to_json(self) -> dict[str, Any]:
         """The ``sobol.json`` document: ``outputs[name]`` with names/S1/S1_conf/ST/ST_conf, ``selected``."""
-        return {
-            "method": "sobol (SALib, Saltelli design, Jansen/Saltelli estimators, second order off)",
-            "names": list(self.names),
-            "n_base": self.n_base,
-            "n_simulations": self.n_simulations,
-            "n_failed": self.n_failed,
-            "seed": self.seed,
-            "altitudes_m": list(self.altitudes_m),
-            "screening": {**self.rule, "outputs": "any (union of the per-output selections)"},
-            "selected": list(self.selected),
-            "outputs": {name: idx.to_json() for name, idx in self.indices.items()},
-        }
+        return json_safe(
+            {
+                "method": "sobol (SALib, Saltelli design, Jansen/Saltelli estimators, second order off)",
+                "names": list(self.names),
+                "n_base": self.n_base,
+                "n_simulations": self.n_simulations,
+                "n_failed": self.n_failed,
+                "seed": self.seed,
+                "altitudes_m": list(self.altitudes_m),
+                "screening": {**self.rule, "outputs": "any (union of the per-output selections)"},
+                "selected": list(self.selected),
+                "outputs": {name: idx.to_json() for name, idx in self.indices.items()},
+            }
+        )
 
 
 def _union_selected(names: tuple[str, ...], indices: dict[str, SobolIndices]) -> tuple[str, ...]:

@@ -264,3 +264,20 @@ def test_ce5_same_seed_same_cloud(ce5_mc: tuple[Any, MonteCarloResult]) -> None:
     again = run_montecarlo(case, 200, [9000.0, 5000.0], seed=12, chunk=64)
     np.testing.assert_array_equal(again.east_m, res.east_m)
     np.testing.assert_array_equal(again.north_m, res.north_m)
+
+
+def test_an_empty_cloud_still_gives_strict_json() -> None:
+    engine = FakeEngine()
+
+    def never_crosses_top(case: SimpleNamespace, U: np.ndarray, altitudes_m: list[float]) -> Batch:
+        out = engine(case, U, altitudes_m)
+        perturbed = np.any(U != 0.0, axis=1)
+        out.east_m[perturbed, 0] = np.nan
+        out.north_m[perturbed, 0] = np.nan
+        return out
+
+    res = run_montecarlo(fake_case(), 50, [9000.0], seed=0, simulate=never_crosses_top)
+    assert res.cloud(9000.0).stats.n_points == 0
+    assert res.cloud(9000.0).n_not_crossed == 50 - res.n_failed
+    json.dumps(res.to_json(), allow_nan=False)
+    json.dumps(build_geojson(res, fake_lonlat), allow_nan=False)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 from types import SimpleNamespace
@@ -237,3 +238,14 @@ def test_sobol_on_ce5_ranks_the_physics() -> None:
     # A 2 deg heading error only rotates the deployment velocity, which the drogue kills at once.
     assert land.ST[names.index("heading_deg")] < 0.01
     assert "wind_direction_deg" in res.selected and "heading_deg" not in res.selected
+
+
+def test_all_nan_output_gives_strict_json() -> None:
+    def broken(X: np.ndarray) -> np.ndarray:
+        return np.full(len(X), np.nan)
+
+    res = sobol_analysis(broken, LINEAR_SPECS, 64, seed=0)["y0"]
+    assert res.n_base == 0 and res.n_dropped == 64 and res.selected == ()
+    doc = res.to_json()
+    json.dumps(doc, allow_nan=False)
+    assert doc["ST"] == [None] * 4
