@@ -61,6 +61,7 @@ class Settings(BaseSettings):
         default=None, description="Start a worker inside `tubes serve`; default: only without REDIS_URL."
     )
     worker_concurrency: int | None = Field(default=None, ge=1)
+    tube_part_size: int = Field(default=1, ge=1, le=64, description="Tube subproblems per Celery task.")
 
     @field_validator("api_keys", "cors_origins", mode="before")
     @classmethod
@@ -78,8 +79,9 @@ class Settings(BaseSettings):
 
     @property
     def broker_url(self) -> str:
-        # kombu's SQLAlchemy transport on a SQLite file: a broker that needs no server.
-        return self.redis_url or f"sqla+sqlite:///{self.data_dir.resolve() / 'broker.sqlite'}"
+        # Embedded: a SQLite file read by kombu's SQLAlchemy transport (see app.jobs.EmbeddedTransport),
+        # a broker that needs no server.
+        return self.redis_url or f"sqlite:///{self.data_dir.resolve() / 'broker.sqlite'}"
 
     @property
     def result_backend(self) -> str:

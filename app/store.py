@@ -100,15 +100,31 @@ class JobRow(Base):
 
 
 class JobPartRow(Base):
-    """One fanned-out piece of a job (a tube subproblem): its progress and its result once done."""
+    """One fanned-out piece of a job (a group of tube subproblems), claimed and finished on its own.
+
+    Parts have their own status and heartbeat so that a dead worker costs one part, not the job, and
+    so that parts waiting in the queue behind other work do not make the job look dead.
+    """
 
     __tablename__ = "tubes_job_parts"
 
     job_id: Mapped[str] = mapped_column(ForeignKey("tubes_jobs.id", ondelete="CASCADE"), primary_key=True)
     idx: Mapped[int] = mapped_column(Integer, primary_key=True)
+    status: Mapped[str] = mapped_column(String(16), default="pending")  # pending | running | done
+    attempts: Mapped[int] = mapped_column(Integer, default=0)
+    task_id: Mapped[str | None] = mapped_column(String(64))
     progress: Mapped[float] = mapped_column(Float, default=0.0)
-    result: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    payload: Mapped[list[Any] | dict[str, Any] | None] = mapped_column(JSON)
+    result: Mapped[list[Any] | dict[str, Any] | None] = mapped_column(JSON, deferred=True)
+    dispatched_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+    heartbeat_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
     updated_at: Mapped[datetime] = mapped_column(UTCDateTime)
+
+
+FANOUT_STAGE = "subproblems"
+"""Stage of a job whose parts are out on the workers: the parts carry its liveness."""
+ASSEMBLY_STAGE = "assembling"
+"""Stage prefix of a fanned-out job being assembled by one worker."""
 
 
 @dataclass(frozen=True)
@@ -314,14 +330,17 @@ class JobStore:
         return bool(res.rowcount)  # type: ignore[attr-defined]
 
     def mark_dispatched(self, job_id: str, task_ids: list[str]) -> None:
-        self._update(job_id, [], dispatched_at=utcnow(), task_ids=task_ids)
+        """Record that the job's task was sent now (merging ids: a worker may already have added parts)."""
+        self.add_task_ids(job_id, task_ids, dispatched=True)
 
-    def add_task_ids(self, job_id: str, task_ids: list[str]) -> None:
+    def add_task_ids(self, job_id: str, task_ids: list[str], *, dispatched: bool = False) -> None:
         """Remember more Celery task ids (fanned-out parts) so that a cancel can revoke them."""
         with self._session() as session:
             row = session.get(JobRow, job_id, with_for_update=True)
             if row is not None:
                 row.task_ids = [*(row.task_ids or []), *task_ids]
+                if dispatched:
+                    row.dispatched_at = utcnow()
 
     def claim(self, job_id: str, worker: str, *, stale_after_s: float, max_attempts: int) -> JobRecord | None:
         """Take a job for running, atomically: from queued, or from running whose heartbeat stopped.
@@ -331,9 +350,7 @@ class JobStore:
         """
         now = utcnow()
         stale_before = now - timedelta(seconds=stale_after_s)
-        takeable = (JobRow.status == "queued") | (
-            (JobRow.status == "running") & (JobRow.heartbeat_at < stale_before)
-        )
+        takeable = (JobRow.status == "queued") | ((JobRow.status == "running") & (JobRow.heartbeat_at < stale_before))
         exhausted = self._update(
             job_id,
             [takeable, JobRow.attempts >= max_attempts],
@@ -410,24 +427,31 @@ class JobStore:
         A running job with a stale heartbeat goes back to queued (or is failed if it has used its
         attempts); a job queued for too long is only re-sent. Both lists are ids the caller must
         dispatch again; a duplicate message is harmless because :meth:`claim` lets one runner win.
+        A job whose parts are out (stage ``subproblems``) is alive while any part is pending or
+        running; its parts are swept by :meth:`sweep_parts`.
         """
         now = utcnow()
         stale_before = now - timedelta(seconds=stale_after_s)
+        parts_out = (
+            select(JobPartRow.idx)
+            .where(JobPartRow.job_id == JobRow.id, JobPartRow.status.in_(("pending", "running")))
+            .exists()
+        )
         with self._session() as session:
             dead = session.execute(
                 select(JobRow.id, JobRow.attempts).where(
-                    JobRow.status == "running", JobRow.heartbeat_at < stale_before
+                    JobRow.status == "running",
+                    JobRow.heartbeat_at < stale_before,
+                    ~((JobRow.stage == FANOUT_STAGE) & parts_out),
                 )
             ).all()
-            lost = (
+            lost = list(
                 session.execute(
                     select(JobRow.id).where(
                         JobRow.status == "queued",
                         JobRow.dispatched_at < now - timedelta(seconds=redispatch_after_s),
                     )
-                )
-                .scalars()
-                .all()
+                ).scalars()
             )
         requeued: list[str] = []
         for job_id, attempts in dead:
@@ -439,55 +463,157 @@ class JobStore:
                 )  # fmt: skip
             elif self._update(job_id, stale, status="queued", stage="requeued", worker=None):
                 requeued.append(job_id)
-        return requeued, list(lost)
+        return requeued, lost
+
+    def sweep_parts(
+        self, *, stale_after_s: float, max_attempts: int, redispatch_after_s: float
+    ) -> list[tuple[str, int, str | None]]:
+        """Parts to send again: running with a stale heartbeat (worker died) or pending for too long.
+
+        Returns (job id, part index, task id). A part that has died ``max_attempts`` times fails its job.
+        """
+        now = utcnow()
+        stale_before = now - timedelta(seconds=stale_after_s)
+        resend: list[tuple[str, int, str | None]] = []
+        with self._session() as session:
+            rows = session.execute(
+                select(JobPartRow.job_id, JobPartRow.idx, JobPartRow.status, JobPartRow.attempts, JobPartRow.task_id)
+                .join(JobRow, JobRow.id == JobPartRow.job_id)
+                .where(
+                    JobRow.status == "running",
+                    ((JobPartRow.status == "running") & (JobPartRow.heartbeat_at < stale_before))
+                    | (
+                        (JobPartRow.status == "pending")
+                        & (JobPartRow.dispatched_at < now - timedelta(seconds=redispatch_after_s))
+                    ),
+                )
+            ).all()
+        for job_id, idx, status, attempts, task_id in rows:
+            if status == "running" and attempts >= max_attempts:
+                self.fail(job_id, f"subproblem group {idx} lost its worker {attempts} times")
+                continue
+            with self._session() as session:
+                res = session.execute(
+                    update(JobPartRow)
+                    .where(JobPartRow.job_id == job_id, JobPartRow.idx == idx, JobPartRow.status == status)
+                    .values(status="pending", dispatched_at=now, updated_at=now)
+                )
+            if res.rowcount:  # type: ignore[attr-defined]
+                resend.append((job_id, idx, task_id))
+        return resend
 
     # -- fanned-out parts -------------------------------------------------------------------------
-    def init_parts(self, job_id: str, count: int) -> None:
-        """Create part rows 0..count-1 that do not exist yet (a re-run keeps finished parts)."""
+    def init_parts(self, job_id: str, payloads: Sequence[Any]) -> None:
+        """Create part rows 0..n-1 that do not exist yet (a re-run keeps finished parts)."""
         with self._session() as session:
             have = set(session.execute(select(JobPartRow.idx).where(JobPartRow.job_id == job_id)).scalars())
             now = utcnow()
             session.add_all(
-                JobPartRow(job_id=job_id, idx=i, progress=0.0, result=None, updated_at=now)
-                for i in range(count)
+                JobPartRow(job_id=job_id, idx=i, status="pending", attempts=0, progress=0.0, payload=payload,
+                           updated_at=now)
+                for i, payload in enumerate(payloads)
                 if i not in have
+            )  # fmt: skip
+
+    def parts_not_done(self, job_id: str) -> list[int]:
+        with self._session() as session:
+            return list(
+                session.execute(
+                    select(JobPartRow.idx)
+                    .where(JobPartRow.job_id == job_id, JobPartRow.status != "done")
+                    .order_by(JobPartRow.idx)
+                ).scalars()
             )
 
-    def part_results(self, job_id: str) -> dict[int, dict[str, Any]]:
+    def set_part_tasks(self, job_id: str, task_ids: dict[int, str]) -> None:
+        """Record the task id each part was sent under (a re-send reuses it) and the dispatch time."""
+        now = utcnow()
+        with self._session() as session:
+            for idx, task_id in task_ids.items():
+                session.execute(
+                    update(JobPartRow)
+                    .where(JobPartRow.job_id == job_id, JobPartRow.idx == idx, JobPartRow.status != "done")
+                    .values(task_id=task_id, status="pending", dispatched_at=now, updated_at=now)
+                )
+
+    def claim_part(self, job_id: str, idx: int, *, stale_after_s: float) -> Any | None:
+        """Take a pending part (or a running one whose worker died); returns its payload, or None."""
+        now = utcnow()
+        stale_before = now - timedelta(seconds=stale_after_s)
+        with self._session() as session:
+            res = session.execute(
+                update(JobPartRow)
+                .where(
+                    JobPartRow.job_id == job_id,
+                    JobPartRow.idx == idx,
+                    (JobPartRow.status == "pending")
+                    | ((JobPartRow.status == "running") & (JobPartRow.heartbeat_at < stale_before)),
+                )
+                .values(status="running", attempts=JobPartRow.attempts + 1, heartbeat_at=now, updated_at=now)
+            )
+            if not res.rowcount:  # type: ignore[attr-defined]
+                return None
+            return session.execute(
+                select(JobPartRow.payload).where(JobPartRow.job_id == job_id, JobPartRow.idx == idx)
+            ).scalar_one()
+
+    def part_results(self, job_id: str) -> dict[int, Any]:
         with self._session() as session:
             rows = session.execute(
                 select(JobPartRow.idx, JobPartRow.result).where(
-                    JobPartRow.job_id == job_id, JobPartRow.result.is_not(None)
+                    JobPartRow.job_id == job_id, JobPartRow.status == "done"
                 )
             ).all()
         return {int(idx): result for idx, result in rows}
 
-    def part_result(self, job_id: str, idx: int) -> dict[str, Any] | None:
+    def part_count(self, job_id: str) -> int:
         with self._session() as session:
-            return session.execute(
-                select(JobPartRow.result).where(JobPartRow.job_id == job_id, JobPartRow.idx == idx)
-            ).scalar_one_or_none()
+            return int(
+                session.execute(
+                    select(func.count()).select_from(JobPartRow).where(JobPartRow.job_id == job_id)
+                ).scalar_one()
+            )
 
     def report_part_progress(
-        self, job_id: str, idx: int, fraction: float, stage: str, *, base: float, weight: float, count: int
-    ) -> None:
-        """Store one part's progress and lift the job's to base + weight * mean(part progress)."""
-        fraction = min(max(float(fraction), 0.0), 1.0)
-        with self._session() as session:
-            session.execute(
-                update(JobPartRow)
-                .where(JobPartRow.job_id == job_id, JobPartRow.idx == idx, JobPartRow.progress < fraction)
-                .values(progress=fraction, updated_at=utcnow())
-            )
-            total = session.execute(
-                select(func.coalesce(func.sum(JobPartRow.progress), 0.0)).where(JobPartRow.job_id == job_id)
-            ).scalar_one()
-        self.report_progress(job_id, base + weight * float(total) / max(count, 1), stage)
+        self, job_id: str, idx: int, fraction: float, stage: str, *, base: float, weight: float
+    ) -> bool:
+        """Store one part's progress and heartbeat, and lift the job's to base + weight * mean(parts).
 
-    def save_part(self, job_id: str, idx: int, result: dict[str, Any]) -> None:
+        Returns False when the job is no longer running (cancelled or failed): the part should stop.
+        """
+        fraction = min(max(float(fraction), 0.0), 1.0)
+        now = utcnow()
         with self._session() as session:
             session.execute(
                 update(JobPartRow)
                 .where(JobPartRow.job_id == job_id, JobPartRow.idx == idx)
-                .values(result=result, progress=1.0, updated_at=utcnow())
+                .values(
+                    progress=case((JobPartRow.progress < fraction, fraction), else_=JobPartRow.progress),
+                    heartbeat_at=now,
+                    updated_at=now,
+                )
             )
+            total, count = session.execute(
+                select(func.coalesce(func.sum(JobPartRow.progress), 0.0), func.count()).where(
+                    JobPartRow.job_id == job_id
+                )
+            ).one()
+        return self.report_progress(job_id, base + weight * float(total) / max(int(count), 1), stage)
+
+    def save_part(self, job_id: str, idx: int, result: Any) -> None:
+        with self._session() as session:
+            session.execute(
+                update(JobPartRow)
+                .where(JobPartRow.job_id == job_id, JobPartRow.idx == idx)
+                .values(status="done", result=result, progress=1.0, updated_at=utcnow())
+            )
+
+    def claim_assembly(self, job_id: str) -> bool:
+        """Let exactly one worker assemble a fanned-out job (a chord and a recovery may both try)."""
+        return self._update(
+            job_id,
+            # Assembly progress reports keep the "assembling" prefix, so the stage marks the claim.
+            [JobRow.status == "running", ~JobRow.stage.startswith(ASSEMBLY_STAGE)],
+            stage=ASSEMBLY_STAGE,
+            heartbeat_at=utcnow(),
+        )

@@ -1,0 +1,84 @@
+"""FastAPI dependencies: settings, the job store, the job service, and API-key checks.
+
+Everything is read from ``request.app.state`` (set by ``create_app``), so no dependency builds
+anything and tests can run several apps side by side.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+from typing import Annotated
+
+from fastapi import Depends, HTTPException, Request, status
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+
+from app.config import Settings
+from app.jobs import JobService
+from app.store import JobStore
+
+bearer_scheme = HTTPBearer(
+    auto_error=False,
+    scheme_name="ApiKey",
+    description="An API key from TUBES_API_KEYS (or the one `tubes serve` printed), as `Authorization: Bearer <key>`.",
+)
+
+
+def get_settings(request: Request) -> Settings:
+    return request.app.state.settings  # type: ignore[no-any-return]
+
+
+def get_store(request: Request) -> JobStore:
+    """The job store of this app (used by the map router too)."""
+    return request.app.state.store  # type: ignore[no-any-return]
+
+
+def get_service(request: Request) -> JobService:
+    return request.app.state.service  # type: ignore[no-any-return]
+
+
+def key_fingerprint(key: str) -> str:
+    """A stable, non-secret name for a key: jobs remember who submitted them without storing keys."""
+    return hashlib.sha256(key.encode()).hexdigest()[:16]
+
+
+def _check_key(request: Request, credentials: HTTPAuthorizationCredentials | None) -> str:
+    if credentials is None or credentials.scheme.lower() != "bearer" or not credentials.credentials:
+        raise HTTPException(
+            status.HTTP_401_UNAUTHORIZED,
+            "missing API key: send 'Authorization: Bearer <key>'",
+            headers={"WWW-Authenticate": "Bearer"},
+        )
+    given = hashlib.sha256(credentials.credentials.encode()).digest()
+    # Compare digests: constant time whatever the length of what was sent.
+    known: list[bytes] = request.app.state.api_key_digests
+    if not any(hmac.compare_digest(given, k) for k in known):
+        raise HTTPException(
+            status.HTTP_401_UNAUTHORIZED,
+            "invalid API key",
+            headers={"WWW-Authenticate": 'Bearer error="invalid_token"'},
+        )
+    return key_fingerprint(credentials.credentials)
+
+
+def require_writer(
+    request: Request, credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer_scheme)]
+) -> str:
+    """A valid API key; returns its fingerprint (the job owner)."""
+    return _check_key(request, credentials)
+
+
+def require_reader(
+    request: Request, credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer_scheme)]
+) -> str | None:
+    """Reads are open unless TUBES_READ_REQUIRES_KEY is set."""
+    if not request.app.state.settings.read_requires_key:
+        return None
+    return _check_key(request, credentials)
+
+
+SettingsDep = Annotated[Settings, Depends(get_settings)]
+StoreDep = Annotated[JobStore, Depends(get_store)]
+ServiceDep = Annotated[JobService, Depends(get_service)]
+WriterDep = Annotated[str, Depends(require_writer)]
+ReaderDep = Annotated[str | None, Depends(require_reader)]

@@ -1,0 +1,116 @@
+"""The app factory: ``app.api.main:create_app(settings=None) -> FastAPI``.
+
+Everything the app needs (store, Celery client, sweeper) is built here, per app, and hung on
+``app.state``; the lifespan creates the tables, warms the engine import and runs the sweeper.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from typing import Any
+
+from fastapi import FastAPI
+from fastapi.concurrency import run_in_threadpool
+from fastapi.middleware.cors import CORSMiddleware
+
+from app.api import errors, openapi
+from app.api.routes import cases, health, jobs
+from app.config import Settings, ensure_api_keys, get_settings
+from app.jobs import JobService, Sweeper, make_celery
+from app.store import JobStore
+
+log = logging.getLogger(__name__)
+
+API_PREFIX = "/api/v1"
+DESCRIPTION = """\
+Reachable tubes of a parachute-descending reentry capsule (Chang'e-5 by default).
+
+Submit a job (`simulate`, `montecarlo`, `sensitivity`, `tube`) with the case from
+`GET /api/v1/cases/ce5` as its `spec`, poll `GET /api/v1/jobs/{id}`, then fetch
+`GET /api/v1/jobs/{id}/result` (GeoJSON, `?format=kml` or `?format=csv`).
+Writes need `Authorization: Bearer <API key>`.
+"""
+
+
+def _warm_engine() -> None:
+    # The engine's first import takes over a second (numpy, scipy, numba); pay it before the first POST.
+    try:
+        importlib.import_module("app.engine")
+        importlib.import_module("app.engine.montecarlo")
+        importlib.import_module("app.engine.reach")
+    except Exception as exc:
+        log.warning("engine import failed at start-up: %s", exc)
+
+
+def _include_web(app: FastAPI) -> None:
+    # The browser map (app/api/web.py) is optional: a checkout without it still serves the API.
+    try:
+        module = importlib.import_module("app.api.web")
+    except ModuleNotFoundError as exc:
+        if exc.name != "app.api.web":
+            raise
+        return
+    app.include_router(module.router)
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """Build the API app. With no API key configured, one is generated (see ``app.state.generated_api_key``)."""
+    settings, generated = ensure_api_keys(settings or get_settings())
+    if generated:
+        log.warning("TUBES_API_KEYS is not set; writes need this generated key: %s", generated)
+    store = JobStore(settings.store_url)
+    celery = make_celery(settings, main="tubes-api")
+    service = JobService(settings, store, celery)
+    sweeper = Sweeper(service, settings.sweep_interval_s)
+
+    @asynccontextmanager
+    async def lifespan(_: FastAPI) -> AsyncIterator[None]:
+        await run_in_threadpool(store.create_schema)
+        await run_in_threadpool(_warm_engine)
+        sweeper.start()
+        try:
+            yield
+        finally:
+            sweeper.stop()
+            store.dispose()
+
+    app = FastAPI(
+        title="Reachable tubes",
+        version="0.1.0",
+        description=DESCRIPTION,
+        lifespan=lifespan,
+        max_body_size=settings.max_body_bytes,
+        docs_url="/docs",
+        redoc_url=None,
+    )
+    state: Any = app.state
+    state.settings = settings
+    state.store = store
+    state.service = service
+    state.sweeper = sweeper
+    state.celery = celery
+    state.generated_api_key = generated
+    state.api_key_digests = [hashlib.sha256(k.encode()).digest() for k in settings.api_keys]
+    state.case_cache = {}
+
+    if settings.cors_origins:
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=settings.cors_origins,
+            allow_methods=["GET", "POST", "DELETE", "OPTIONS"],
+            allow_headers=["Authorization", "Content-Type", "Idempotency-Key"],
+            expose_headers=["Location", "Idempotent-Replayed"],
+        )
+    errors.install(app)
+    app.include_router(jobs.router, prefix=API_PREFIX)
+    app.include_router(cases.router, prefix=API_PREFIX)
+    app.include_router(health.router, prefix=API_PREFIX)
+    # /health at the root too, for load balancers and container health checks.
+    app.add_api_route("/health", health.health, include_in_schema=False)
+    _include_web(app)
+    openapi.install(app)
+    return app

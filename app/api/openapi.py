@@ -1,0 +1,64 @@
+"""OpenAPI document with request examples built from the real CE-5 case (on the first /openapi.json)."""
+
+from __future__ import annotations
+
+import copy
+import logging
+from typing import Any
+
+from fastapi import FastAPI
+from fastapi.openapi.utils import get_openapi
+
+log = logging.getLogger(__name__)
+
+EXAMPLE_JOBS: dict[str, tuple[str, dict[str, Any]]] = {
+    "simulate": ("The nominal descent of CE-5", {}),
+    "montecarlo": ("Monte Carlo, 500 runs, two altitudes", {"n": 500, "seed": 1, "altitudes_m": [5000, 3000]}),
+    "sensitivity": ("Sobol' indices, N = 64", {"n": 64, "seed": 2}),
+    "tube": (
+        "A small reachable tube at 3 km",
+        {"altitudes_m": [3000], "population": 20, "generations": 10, "n": 200, "seed": 3},
+    ),
+}
+
+
+def job_examples() -> dict[str, Any]:
+    """One example per job kind, with the built-in case as spec (sources dropped for brevity)."""
+    try:
+        from app.api.routes.cases import builtin_case
+
+        case = builtin_case("ce5")
+    except Exception as exc:  # the docs must render even if the engine cannot load its case
+        log.warning("no CE-5 example in the OpenAPI document: %s", exc)
+        return {}
+    case.pop("sources", None)
+    return {
+        kind: {
+            "summary": summary,
+            "value": {"kind": kind, "spec": {**copy.deepcopy(case), **({"job": job} if job else {})}},
+        }
+        for kind, (summary, job) in EXAMPLE_JOBS.items()
+    }
+
+
+def install(app: FastAPI) -> None:
+    """Replace ``app.openapi`` by a cached builder that adds the POST /jobs examples."""
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            schema = get_openapi(
+                title=app.title,
+                version=app.version,
+                description=app.description,
+                routes=app.routes,
+                tags=app.openapi_tags,
+            )
+            body = schema["paths"].get("/api/v1/jobs", {}).get("post", {}).get("requestBody", {})
+            media = body.get("content", {}).get("application/json")
+            examples = job_examples()
+            if media is not None and examples:
+                media["examples"] = examples
+            app.openapi_schema = schema
+        return app.openapi_schema
+
+    app.openapi = openapi  # type: ignore[method-assign]

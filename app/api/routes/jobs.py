@@ -1,0 +1,132 @@
+"""/api/v1/jobs: submit, list, inspect, fetch results, cancel."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from typing import Annotated
+
+from fastapi import APIRouter, Header, HTTPException, Path, Query, Response
+from fastapi.responses import JSONResponse, PlainTextResponse
+
+from app.api import formats
+from app.api.deps import ReaderDep, ServiceDep, SettingsDep, StoreDep, WriterDep
+from app.jobs import preflight
+from app.schemas.jobs import JobCreate, JobKind, JobPublic, JobsPublic, JobStatus, Message, ResultFormat
+
+router = APIRouter(prefix="/jobs", tags=["jobs"])
+
+JobId = Annotated[str, Path(min_length=1, max_length=64, description="The job id returned by POST /jobs.")]
+MEDIA_TYPES = {
+    ResultFormat.geojson: "application/geo+json",
+    ResultFormat.kml: "application/vnd.google-earth.kml+xml",
+    ResultFormat.csv: "text/csv",
+}
+_401 = {401: {"model": Message, "description": "missing or invalid API key"}}
+_404 = {404: {"model": Message, "description": "no such job"}}
+
+
+@router.post(
+    "",
+    status_code=202,
+    responses={
+        **_401,
+        413: {"model": Message, "description": "request body too large"},
+        503: {"model": Message, "description": "the job queue is unavailable"},
+    },
+)
+def create_job(
+    body: JobCreate,
+    response: Response,
+    service: ServiceDep,
+    settings: SettingsDep,
+    owner: WriterDep,
+    idempotency_key: Annotated[
+        str | None,
+        Header(
+            alias="Idempotency-Key",
+            min_length=1,
+            max_length=200,
+            description="Send the same key again (same body) to get the same job instead of a new one.",
+        ),
+    ] = None,
+) -> JobPublic:
+    """Validate a spec completely and queue the job; 202 with Location."""
+    checked = preflight(body.kind.value, body.spec, settings)
+    request_hash = hashlib.sha256(
+        json.dumps({"kind": body.kind.value, "spec": checked.spec}, sort_keys=True).encode()
+    ).hexdigest()
+    record, created = service.submit(
+        body.kind.value, checked, owner=owner, idempotency_key=idempotency_key, request_hash=request_hash
+    )
+    response.headers["Location"] = f"/api/v1/jobs/{record.id}"
+    if not created:
+        response.headers["Idempotent-Replayed"] = "true"
+    return JobPublic.from_record(record)
+
+
+@router.get("")
+def list_jobs(
+    store: StoreDep,
+    _: ReaderDep,
+    status: Annotated[JobStatus | None, Query(description="Only jobs in this status.")] = None,
+    kind: Annotated[JobKind | None, Query(description="Only jobs of this kind.")] = None,
+    limit: Annotated[int, Query(ge=1, le=500)] = 50,
+    offset: Annotated[int, Query(ge=0, le=1_000_000_000)] = 0,
+) -> JobsPublic:
+    """Jobs, newest first, filtered by status and kind."""
+    records, total = store.list_jobs(
+        status=status.value if status else None, kind=kind.value if kind else None, limit=limit, offset=offset
+    )
+    return JobsPublic(data=[JobPublic.from_record(r) for r in records], count=total, limit=limit, offset=offset)
+
+
+@router.get("/{job_id}", responses=_404)
+def get_job(job_id: JobId, store: StoreDep, _: ReaderDep) -> JobPublic:
+    """Status, stage, progress (0..1), attempts, simulations used, timings and error of one job."""
+    record = store.get_job(job_id, full=False)
+    if record is None:
+        raise HTTPException(404, f"no job with id {job_id}")
+    return JobPublic.from_record(record)
+
+
+@router.get(
+    "/{job_id}/result",
+    response_class=Response,
+    responses={
+        **_404,
+        409: {"model": Message, "description": "the job has not succeeded (yet)"},
+        200: {
+            "description": "GeoJSON FeatureCollection (default), KML or CSV",
+            "content": {"application/geo+json": {}, MEDIA_TYPES[ResultFormat.kml]: {}, "text/csv": {}},
+        },
+    },
+)
+def get_result(
+    job_id: JobId,
+    store: StoreDep,
+    _: ReaderDep,
+    format: Annotated[ResultFormat, Query(description="geojson (default), kml or csv")] = ResultFormat.geojson,
+) -> Response:
+    """The result of a succeeded job: GeoJSON FeatureCollection by default, or ?format=kml / csv."""
+    record = store.get_job(job_id)
+    if record is None:
+        raise HTTPException(404, f"no job with id {job_id}")
+    if record.status != "succeeded" or record.result is None:
+        reason = f": {record.error}" if record.error else ""
+        raise HTTPException(409, f"job {job_id} is {record.status}{reason}; it has no result")
+    filename = f"tubes-{record.kind}-{record.id}"
+    if format is ResultFormat.geojson:
+        return JSONResponse(record.result, media_type=MEDIA_TYPES[format])
+    text = formats.to_kml(record.result, filename) if format is ResultFormat.kml else formats.to_csv(record.result)
+    return PlainTextResponse(
+        text,
+        media_type=MEDIA_TYPES[format],
+        headers={"Content-Disposition": f'attachment; filename="{filename}.{format.value}"'},
+    )
+
+
+@router.delete("/{job_id}", responses={**_401, **_404, 409: {"model": Message, "description": "already finished"}})
+def cancel_job(job_id: JobId, service: ServiceDep, _: WriterDep) -> JobPublic:
+    """Cancel a queued or running job (its tasks are revoked and it is marked cancelled)."""
+    return JobPublic.from_record(service.cancel(job_id))

@@ -1,0 +1,354 @@
+"""Glue between the API, the job store and Celery: submit, dispatch, cancel, sweep.
+
+The API never imports ``worker``: tasks are sent by name. The Celery configuration is built here
+(one function, used by the API's client app and by the worker app) so that both sides agree on the
+broker, the queue and the delivery guarantees.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import uuid
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from celery import Celery
+from kombu.transport.sqlalchemy import Transport as _SQLAlchemyTransport
+
+from app.config import Settings
+from app.store import JobRecord, JobStore
+
+if TYPE_CHECKING:
+    from app.schemas.case import CaseSpec
+
+log = logging.getLogger(__name__)
+
+TASK_RUN_JOB = "tubes.run_job"
+TASK_TUBE_PART = "tubes.tube_part"
+TASK_TUBE_ASSEMBLE = "tubes.tube_assemble"
+
+KINDS = ("simulate", "montecarlo", "sensitivity", "tube")
+JOB_KEYS = frozenset({"seed", "altitudes_m", "n", "budget", "population", "generations", "parameters"})
+
+DEFAULT_SOBOL_N = 256
+
+
+class EmbeddedTransport(_SQLAlchemyTransport):
+    """kombu's SQLAlchemy transport polling a SQLite file every 0.1 s instead of every second.
+
+    The stock transport hands transport options to ``create_engine``, so the polling interval can
+    only be changed on the class.
+    """
+
+    polling_interval = 0.1
+
+
+# -- Celery ---------------------------------------------------------------------------------------
+def celery_config(settings: Settings) -> dict[str, Any]:
+    """Celery settings shared by the API (publisher) and the workers."""
+    # Longer than the longest task: Redis must not hand a message to a second worker while the first
+    # one is still legitimately working on it. A dead worker's job is rescued by the sweeper instead.
+    visibility_timeout_s = settings.task_time_limit_s + 3600
+    conf: dict[str, Any] = {
+        "broker_url": settings.broker_url,
+        "result_backend": settings.result_backend,
+        "task_default_queue": settings.queue,
+        "task_acks_late": True,
+        "task_reject_on_worker_lost": True,
+        "worker_prefetch_multiplier": 1,
+        "task_time_limit": settings.task_time_limit_s,
+        "task_soft_time_limit": max(settings.task_time_limit_s - 60, 5),
+        "task_serializer": "json",
+        "result_serializer": "json",
+        "accept_content": ["json"],
+        "result_expires": 24 * 3600,
+        "broker_connection_retry_on_startup": True,
+        "worker_cancel_long_running_tasks_on_connection_loss": True,
+        "worker_send_task_events": False,
+        "task_send_sent_event": False,
+        "worker_hijack_root_logger": False,
+    }
+    if settings.embedded:
+        conf["broker_transport"] = f"{__name__}:EmbeddedTransport"
+        conf["broker_transport_options"] = {"connect_args": {"timeout": 30}}
+        conf["database_engine_options"] = {"connect_args": {"timeout": 30}}
+        settings.data_dir.mkdir(parents=True, exist_ok=True)
+    else:
+        conf["broker_transport_options"] = {"visibility_timeout": visibility_timeout_s}
+        conf["result_backend_transport_options"] = {"visibility_timeout": visibility_timeout_s}
+        conf["redis_backend_health_check_interval"] = 30
+    return conf
+
+
+def make_celery(settings: Settings, *, main: str = "tubes", include: Sequence[str] = ()) -> Celery:
+    """A Celery app configured from settings (no connection is opened here)."""
+    app = Celery(main, set_as_current=False, include=list(include))
+    app.conf.update(celery_config(settings))
+    return app
+
+
+# -- spec checks before anything is queued --------------------------------------------------------
+class SpecProblemError(ValueError):
+    """A spec that cannot run, located like a pydantic error: ``loc`` inside the request body."""
+
+    def __init__(self, loc: Sequence[str | int], message: str, kind: str = "value_error") -> None:
+        super().__init__(message)
+        self.loc = tuple(loc)
+        self.message = message
+        self.kind = kind
+
+
+def field_to_loc(field: str) -> tuple[str | int, ...]:
+    """``"stages[1].trigger.value_m"`` -> ``("stages", 1, "trigger", "value_m")``."""
+    loc: list[str | int] = []
+    for part in field.replace("]", "").split("."):
+        name, *indices = part.split("[")
+        if name:
+            loc.append(name)
+        loc.extend(int(i) for i in indices if i.isdigit())
+    return tuple(loc)
+
+
+def engine_loc(field: str) -> tuple[str | int, ...]:
+    """Where an engine ``CaseError.field`` lives in the request: job settings go under spec.job."""
+    loc = field_to_loc(field)
+    if not loc or loc[0] == "case":
+        return ("spec",)
+    return ("spec", "job", *loc) if loc[0] in JOB_KEYS else ("spec", *loc)
+
+
+@dataclass(frozen=True)
+class Preflight:
+    """A spec that passed every check, with its simulation estimate and effective budget."""
+
+    spec: dict[str, Any]
+    job: dict[str, Any]
+    estimated_simulations: int
+    budget: int
+
+
+def job_settings(kind: str, spec: dict[str, Any], n_parameters: int) -> dict[str, Any]:
+    """The job settings with the defaults this service uses filled in (shared by API and worker).
+
+    A tube's defaults (population, generations, the Monte Carlo check) are the engine's TubeSettings.
+    """
+    job = dict(spec.get("job") or {})
+    job.setdefault("seed", 0)
+    if kind == "montecarlo":
+        from app.engine.montecarlo import DEFAULT_N
+
+        job.setdefault("n", DEFAULT_N)
+    elif kind == "sensitivity":
+        job.setdefault("n", DEFAULT_SOBOL_N)
+    return job
+
+
+def _engine_estimate(kind: str, case: Any, job: dict[str, Any]) -> int:
+    """Simulations the job will run at most, using the engine's own checks (they raise CaseError)."""
+    from app.engine.montecarlo import resolve_altitudes
+
+    if kind == "tube":
+        from app.engine.reach import TubeSettings
+
+        # Validates altitudes, parameters, population, generations and a requested budget, and
+        # shrinks the run to fit that budget exactly as the worker will.
+        tube = TubeSettings.from_job(case, job)
+        return tube.overhead_simulations + tube.planned_evaluations
+    resolve_altitudes(case, job.get("altitudes_m"))
+    if kind == "simulate":
+        return 1
+    if kind == "montecarlo":
+        return int(job["n"]) + 1
+    from app.engine.sensitivity import check_power_of_two
+
+    k = len(job.get("parameters") or []) or len(case.parameter_names)
+    return check_power_of_two(int(job["n"]), "n", None, k + 2) * (k + 2) + 1
+
+
+def preflight(kind: str, spec: CaseSpec, settings: Settings) -> Preflight:
+    """Check a spec completely (schema, engine physics, job settings, budget) before it is queued.
+
+    Raises
+    ------
+    SpecProblemError
+        Located at the offending field of the request body.
+    """
+    from app.engine import CaseError, load_case
+
+    data = spec.model_dump(mode="json", exclude_unset=True)
+    try:
+        case = load_case(data)
+    except CaseError as exc:
+        raise SpecProblemError(engine_loc(exc.field), exc.message) from None
+    job = job_settings(kind, data, len(case.parameter_names))
+    names = case.parameter_names
+    for i, name in enumerate(job.get("parameters") or []):
+        if name not in names:
+            raise SpecProblemError(
+                ("spec", "job", "parameters", i), f"{name!r} is not in this case's uncertainty list {list(names)}"
+            )
+    if kind in ("montecarlo", "sensitivity", "tube") and not names:
+        raise SpecProblemError(("spec", "uncertainty"), f"a {kind} job needs at least one uncertain parameter")
+    requested = job.get("budget")
+    if requested is not None and requested > settings.max_budget:
+        raise SpecProblemError(
+            ("spec", "job", "budget"),
+            f"{requested} simulations is above this server's cap of {settings.max_budget} (TUBES_MAX_BUDGET)",
+        )
+    budget = min(requested or settings.max_budget, settings.max_budget)
+    try:
+        estimate = _engine_estimate(kind, case, job)
+    except CaseError as exc:
+        raise SpecProblemError(engine_loc(exc.field), exc.message) from None
+    if estimate > budget:
+        field = {"montecarlo": "n", "sensitivity": "n", "tube": "population"}.get(kind, "budget")
+        raise SpecProblemError(
+            ("spec", "job", field),
+            f"this {kind} job needs about {estimate} simulations, above its budget of {budget}"
+            + ("" if requested else " (the server cap, TUBES_MAX_BUDGET)"),
+        )
+    return Preflight(spec=data, job=job, estimated_simulations=estimate, budget=budget)
+
+
+# -- the service ----------------------------------------------------------------------------------
+class BrokerUnavailableError(RuntimeError):
+    """The task could not be handed to the broker; the job has been marked failed."""
+
+
+class JobNotFoundError(LookupError):
+    pass
+
+
+class JobFinishedError(RuntimeError):
+    """The job is already succeeded or failed and cannot be cancelled."""
+
+    def __init__(self, job: JobRecord) -> None:
+        super().__init__(f"job {job.id} is already {job.status}")
+        self.job = job
+
+
+class JobService:
+    """Submit, dispatch, cancel and sweep jobs; owns no state besides its collaborators."""
+
+    def __init__(self, settings: Settings, store: JobStore, celery: Celery) -> None:
+        self.settings = settings
+        self.store = store
+        self.celery = celery
+
+    def submit(
+        self,
+        kind: str,
+        checked: Preflight,
+        *,
+        owner: str | None = None,
+        idempotency_key: str | None = None,
+        request_hash: str | None = None,
+    ) -> tuple[JobRecord, bool]:
+        """Store the job and queue it; returns the record and whether it is new."""
+        record, created = self.store.create_job(
+            str(uuid.uuid4()), kind, checked.spec, budget=checked.budget, owner=owner,
+            idempotency_key=idempotency_key, request_hash=request_hash,
+        )  # fmt: skip
+        if created:
+            self.dispatch(record.id, fail_job=True)
+        return record, created
+
+    def dispatch(self, job_id: str, *, fail_job: bool = False) -> bool:
+        """Send the job's task. On a broker error the job is failed (``fail_job``) or left for the sweeper."""
+        task_id = str(uuid.uuid4())
+        try:
+            self.celery.send_task(
+                TASK_RUN_JOB,
+                args=[job_id],
+                task_id=task_id,
+                queue=self.settings.queue,
+                retry=True,
+                retry_policy={"max_retries": 2, "interval_start": 0, "interval_step": 0.5, "interval_max": 1},
+            )
+        except Exception as exc:
+            log.warning("could not queue job %s: %s", job_id, exc)
+            if fail_job:
+                self.store.fail(job_id, f"could not queue the job: broker unavailable ({type(exc).__name__})")
+                raise BrokerUnavailableError(str(exc)) from exc
+            return False
+        self.store.mark_dispatched(job_id, [task_id])
+        return True
+
+    def cancel(self, job_id: str) -> JobRecord:
+        """Mark a queued or running job cancelled and revoke its tasks; idempotent for cancelled jobs."""
+        record = self.store.cancel(job_id)
+        if record is None:
+            raise JobNotFoundError(job_id)
+        if record.status != "cancelled":
+            raise JobFinishedError(record)
+        self._revoke(record.task_ids)
+        return record
+
+    def _revoke(self, task_ids: Sequence[str]) -> None:
+        # Remote control needs a fanout exchange (Redis has one, the embedded SQLite broker does not);
+        # there the worker notices the cancel through the store at its next heartbeat instead.
+        if not task_ids or self.settings.embedded:
+            return
+        try:
+            self.celery.control.revoke(list(task_ids), terminate=True, signal="SIGTERM")
+        except Exception as exc:  # a cancel must not fail because the broker hiccups
+            log.warning("revoke of %s failed: %s", task_ids, exc)
+
+    def sweep_once(self) -> list[str]:
+        """Re-queue jobs whose worker died and re-send jobs whose message was lost; returns their ids."""
+        requeued, lost = self.store.sweep(
+            stale_after_s=self.settings.heartbeat_timeout_s,
+            max_attempts=self.settings.max_attempts,
+            redispatch_after_s=self.settings.redispatch_queued_after_s,
+        )
+        sent = [job_id for job_id in (*requeued, *lost) if self.dispatch(job_id)]
+        if sent:
+            log.info("sweeper re-sent %d job(s): %s", len(sent), sent)
+        return sent
+
+    def broker_ping(self, timeout_s: float = 2.0) -> None:
+        """Raise if the broker cannot be reached."""
+        if self.settings.redis_url:
+            import redis
+
+            client = redis.Redis.from_url(
+                self.settings.redis_url, socket_timeout=timeout_s, socket_connect_timeout=timeout_s
+            )
+            try:
+                client.ping()
+            finally:
+                client.close()
+            return
+        with self.celery.connection_for_write() as conn:
+            conn.ensure_connection(max_retries=1, timeout=timeout_s)
+
+
+class Sweeper:
+    """A daemon thread that calls :meth:`JobService.sweep_once` every ``interval_s`` seconds."""
+
+    def __init__(self, service: JobService, interval_s: float) -> None:
+        self.service = service
+        self.interval_s = interval_s
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def start(self) -> None:
+        if self.interval_s <= 0 or self._thread is not None:
+            return
+        self._thread = threading.Thread(target=self._loop, name="tubes-sweeper", daemon=True)
+        self._thread.start()
+
+    def _loop(self) -> None:
+        while not self._stop.wait(self.interval_s):
+            try:
+                self.service.sweep_once()
+            except Exception:  # keep sweeping: the database may be back at the next round
+                log.exception("sweep failed")
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=max(self.interval_s, 1.0) + 5)
+            self._thread = None

@@ -1,0 +1,125 @@
+"""Job request and response models (the Create/Public families of the FastAPI full-stack template)."""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+from enum import StrEnum
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from app.schemas.case import CaseSpec
+
+
+class JobKind(StrEnum):
+    simulate = "simulate"
+    montecarlo = "montecarlo"
+    sensitivity = "sensitivity"
+    tube = "tube"
+
+
+class JobStatus(StrEnum):
+    queued = "queued"
+    running = "running"
+    succeeded = "succeeded"
+    failed = "failed"
+    cancelled = "cancelled"
+
+
+class ResultFormat(StrEnum):
+    geojson = "geojson"
+    kml = "kml"
+    csv = "csv"
+
+
+class JobCreate(BaseModel):
+    """A job to run: its kind and the spec (a Case, optionally with job settings under `job`)."""
+
+    model_config = ConfigDict(extra="forbid", strict=True)
+
+    # strict=False here only: strict mode would want a JobKind instance, but JSON carries a string.
+    kind: JobKind = Field(strict=False, description="simulate | montecarlo | sensitivity | tube")
+    spec: CaseSpec
+
+
+class JobLinks(BaseModel):
+    self: str
+    result: str
+
+
+class JobTimings(BaseModel):
+    """When the job moved, and how long each phase took (seconds; open phases measured until now)."""
+
+    created_at: datetime
+    started_at: datetime | None = None
+    finished_at: datetime | None = None
+    heartbeat_at: datetime | None = None
+    queued_s: float | None = Field(default=None, description="From submission to the (last) start.")
+    run_s: float | None = Field(default=None, description="From the (last) start to the end or now.")
+
+
+class JobPublic(BaseModel):
+    """A job as clients see it."""
+
+    id: str
+    kind: JobKind
+    status: JobStatus
+    stage: str = Field(description="What the job is doing now, e.g. 'montecarlo: simulate'.")
+    progress: float = Field(ge=0, le=1, description="Fraction done, 0..1; never decreases.")
+    attempts: int = Field(description="Runs started (more than 1 after a worker was lost).")
+    budget: int | None = Field(default=None, description="Most simulations this job may run.")
+    simulations_used: int | None = Field(default=None, description="Simulations run (known at the end).")
+    error: str | None = None
+    timings: JobTimings
+    links: JobLinks
+
+    @staticmethod
+    def from_record(record: Any, base_url: str = "/api/v1") -> JobPublic:
+        """Build from an ``app.store.JobRecord``."""
+        now = datetime.now(UTC)
+        queued_s = run_s = None
+        if record.started_at is not None:
+            queued_s = (record.started_at - record.created_at).total_seconds()
+            run_s = ((record.finished_at or now) - record.started_at).total_seconds()
+        elif record.status == "queued":
+            queued_s = (now - record.created_at).total_seconds()
+        return JobPublic(
+            id=record.id,
+            kind=JobKind(record.kind),
+            status=JobStatus(record.status),
+            stage=record.stage,
+            progress=min(max(record.progress, 0.0), 1.0),
+            attempts=record.attempts,
+            budget=record.budget,
+            simulations_used=record.simulations_used,
+            error=record.error,
+            timings=JobTimings(
+                created_at=record.created_at,
+                started_at=record.started_at,
+                finished_at=record.finished_at,
+                heartbeat_at=record.heartbeat_at,
+                queued_s=queued_s,
+                run_s=run_s,
+            ),
+            links=JobLinks(self=f"{base_url}/jobs/{record.id}", result=f"{base_url}/jobs/{record.id}/result"),
+        )
+
+
+class JobsPublic(BaseModel):
+    """A page of jobs, newest first."""
+
+    data: list[JobPublic]
+    count: int = Field(description="Jobs matching the filters, over all pages.")
+    limit: int
+    offset: int
+
+
+class HealthPublic(BaseModel):
+    status: Literal["ok", "degraded"]
+    database: str
+    broker: str
+    embedded: bool = Field(description="True when the broker is the embedded SQLite file (no Redis).")
+
+
+class Message(BaseModel):
+    detail: str

@@ -1,0 +1,123 @@
+"""`tubes serve`: the API under uvicorn, plus an embedded Celery worker when no broker is configured.
+
+With no settings at all this is the whole service on one machine: a SQLite job store, a SQLite
+broker file (no Redis) and a worker subprocess sharing them. With REDIS_URL set only the API runs
+here; workers started anywhere with the same REDIS_URL and DATABASE_URL share the queue.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from app.config import Settings, ensure_api_keys, get_settings
+
+log = logging.getLogger(__name__)
+
+
+def worker_command(settings: Settings) -> list[str]:
+    """The Celery worker command line for this machine."""
+    concurrency = settings.worker_concurrency or os.cpu_count() or 1
+    return [
+        sys.executable, "-m", "celery", "-A", "worker.celery_app", "worker",
+        "--pool", "prefork", "--concurrency", str(concurrency), "--queues", settings.queue,
+        # The embedded broker has no fanout exchange: remote control, gossip and mingle cannot work.
+        "--without-gossip", "--without-mingle", "--without-heartbeat",
+        "--loglevel", "INFO",
+    ]  # fmt: skip
+
+
+class EmbeddedWorker:
+    """A Celery worker subprocess that is restarted if it dies, and stopped with the server."""
+
+    def __init__(self, settings: Settings, log_path: Path | None = None) -> None:
+        self.settings = settings
+        self.log_path = log_path
+        self._proc: subprocess.Popen[bytes] | None = None
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def _spawn(self) -> subprocess.Popen[bytes]:
+        env = {**os.environ, "TUBES_DATA_DIR": str(self.settings.data_dir.resolve())}
+        out = self.log_path.open("ab") if self.log_path else None
+        try:
+            return subprocess.Popen(
+                worker_command(self.settings), env=env, stdout=out, stderr=subprocess.STDOUT if out else None
+            )
+        finally:
+            if out is not None:
+                out.close()
+
+    def start(self) -> None:
+        self._proc = self._spawn()
+        self._thread = threading.Thread(target=self._watch, name="tubes-worker-watch", daemon=True)
+        self._thread.start()
+
+    def _watch(self) -> None:
+        # A job whose worker died is re-queued by the sweeper; this brings a worker back to run it.
+        while not self._stop.wait(2.0):
+            if self._proc is not None and self._proc.poll() is not None:
+                log.warning("embedded worker exited with %s; restarting it", self._proc.returncode)
+                time.sleep(1.0)
+                self._proc = self._spawn()
+
+    def stop(self, timeout_s: float = 20.0) -> None:
+        self._stop.set()
+        proc = self._proc
+        if proc is None or proc.poll() is not None:
+            return
+        proc.send_signal(signal.SIGTERM)  # warm shutdown: running tasks finish or are re-queued
+        try:
+            proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def _prune_embedded_broker(settings: Settings) -> None:
+    # kombu's SQLAlchemy transport marks delivered messages invisible instead of deleting them.
+    path = settings.data_dir / "broker.sqlite"
+    if not path.exists():
+        return
+    import sqlite3
+
+    try:
+        with sqlite3.connect(path, timeout=5) as conn:
+            conn.execute("DELETE FROM kombu_message WHERE visible = 0")
+    except sqlite3.Error as exc:
+        log.warning("could not prune the embedded broker: %s", exc)
+
+
+def run(host: str, port: int) -> None:
+    """Serve the API on host:port (and run an embedded worker when no broker server is configured)."""
+    import uvicorn
+
+    from app.api.main import create_app
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    settings, generated = ensure_api_keys(get_settings())
+    if generated:
+        print(
+            "tubes: TUBES_API_KEYS is not set. Writes need this key, valid until the server stops:\n"
+            f"tubes: Authorization: Bearer {generated}",
+            flush=True,
+        )
+    worker: EmbeddedWorker | None = None
+    if settings.run_embedded_worker:
+        settings.data_dir.mkdir(parents=True, exist_ok=True)
+        _prune_embedded_broker(settings)
+        worker = EmbeddedWorker(settings)
+        worker.start()
+        print(f"tubes: embedded worker started (store and broker in {settings.data_dir.resolve()})", flush=True)
+    print(f"tubes: API on http://{host}:{port}/api/v1  (docs: http://{host}:{port}/docs)", flush=True)
+    try:
+        uvicorn.run(create_app(settings), host=host, port=port, log_level="info", timeout_graceful_shutdown=10)
+    finally:
+        if worker is not None:
+            worker.stop()

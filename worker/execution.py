@@ -1,0 +1,170 @@
+"""The bodies of the Celery tasks: claim in the store, run the engine, store the outcome.
+
+Every path ends with the job in a final state or deliberately left for the sweeper: a deterministic
+error (bad spec, engine refusal, bug) fails the job with a message; only a dead worker leaves it
+running with a stale heartbeat, which the sweeper re-queues.
+"""
+
+from __future__ import annotations
+
+import logging
+import uuid
+from typing import Any
+
+from celery import Celery, chord
+from celery.exceptions import SoftTimeLimitExceeded
+
+from app.jobs import TASK_TUBE_ASSEMBLE, TASK_TUBE_PART, job_settings
+from app.store import ASSEMBLY_STAGE, FANOUT_STAGE, JobRecord
+from worker.context import WorkerContext
+from worker.progress import JobCancelledError, JobMonitor
+from worker.runners import LOCAL_RUNNERS
+
+log = logging.getLogger(__name__)
+
+# Shares of a tube job's progress: planning (one nominal run), the subproblems, the assembly and
+# its Monte Carlo comparison.
+PLAN_SHARE = 0.02
+PARTS_SHARE = 0.88
+ASSEMBLY_BASE = PLAN_SHARE + PARTS_SHARE
+
+
+def _describe(exc: BaseException) -> str:
+    from app.engine import CaseError
+
+    if isinstance(exc, CaseError):
+        return f"{exc.field}: {exc.message}"
+    if isinstance(exc, SoftTimeLimitExceeded):
+        return "the job exceeded the task time limit (TUBES_TASK_TIME_LIMIT_S)"
+    return f"{type(exc).__name__}: {exc}"
+
+
+def _engine_job(kind: str, job: JobRecord, case: Any) -> dict[str, Any]:
+    cfg = job_settings(kind, job.spec or {}, len(case.parameter_names))
+    if kind != "tube":
+        # Monte Carlo and Sobol check their sample counts against the job's effective budget.
+        cfg["budget"] = job.budget
+    return cfg
+
+
+def execute_job(ctx: WorkerContext, app: Celery, job_id: str, hostname: str) -> str:
+    """Run a job, or for a tube plan it and fan the subproblems out as a chord."""
+    from app.engine import load_case
+
+    store, settings = ctx.store, ctx.settings
+    job = store.claim(job_id, hostname, stale_after_s=settings.heartbeat_timeout_s, max_attempts=settings.max_attempts)
+    if job is None:
+        return "skipped"  # another runner has it, it is finished or cancelled, or out of attempts
+    try:
+        case = load_case(job.spec or {})
+        cfg = _engine_job(job.kind, job, case)
+        if job.kind == "tube":
+            return _start_tube(ctx, app, job, case, cfg)
+        with JobMonitor(store, job_id, interval_s=settings.heartbeat_interval_s) as monitor:
+            outcome = LOCAL_RUNNERS[job.kind](case, cfg, monitor.progress)
+        store.succeed(job_id, outcome.result, summary=outcome.summary, simulations_used=outcome.simulations)
+        return "succeeded"
+    except JobCancelledError:
+        return "cancelled"
+    except Exception as exc:
+        log.exception("job %s failed", job_id)
+        store.fail(job_id, _describe(exc))
+        return "failed"
+
+
+def _start_tube(ctx: WorkerContext, app: Celery, job: JobRecord, case: Any, cfg: dict[str, Any]) -> str:
+    from app.engine.reach import TubeSettings, plan_tube
+
+    store, settings = ctx.store, ctx.settings
+    tube_settings = TubeSettings.from_job(case, cfg)
+    with JobMonitor(store, job.id, interval_s=settings.heartbeat_interval_s, weight=PLAN_SHARE) as monitor:
+        monitor.progress(0.0, "plan")
+        subs = plan_tube(case, tube_settings)
+        monitor.progress(1.0, "plan")
+    size = settings.tube_part_size
+    groups = [[sub.to_dict() for sub in subs[i : i + size]] for i in range(0, len(subs), size)]
+    store.init_parts(job.id, groups)
+    todo = store.parts_not_done(job.id)  # a re-run keeps the parts finished before its worker died
+    if not todo:
+        app.send_task(TASK_TUBE_ASSEMBLE, args=[None, job.id], queue=settings.queue)
+        return "assembling"
+    task_ids = {idx: str(uuid.uuid4()) for idx in todo}
+    store.set_part_tasks(job.id, task_ids)
+    store.add_task_ids(job.id, list(task_ids.values()))
+    store.report_progress(job.id, PLAN_SHARE, FANOUT_STAGE)
+    header = [
+        app.signature(TASK_TUBE_PART, args=(job.id, idx, False), queue=settings.queue, task_id=task_id)
+        for idx, task_id in task_ids.items()
+    ]
+    chord(header)(app.signature(TASK_TUBE_ASSEMBLE, args=(job.id,), queue=settings.queue))
+    return f"fanned out {len(header)} parts"
+
+
+def execute_part(ctx: WorkerContext, app: Celery, job_id: str, idx: int, standalone: bool) -> int | str:
+    """Solve one group of tube subproblems; a re-sent (standalone) part triggers the assembly itself."""
+    from app.engine import load_case
+    from app.engine.reach import Subproblem, solve_subproblems
+
+    store, settings = ctx.store, ctx.settings
+    if store.status(job_id) != "running":
+        return "skipped"
+    payload = store.claim_part(job_id, idx, stale_after_s=settings.heartbeat_timeout_s)
+    if payload is None:
+        return "skipped"  # done already, or being solved by a live worker
+    try:
+        case = load_case(store.get_spec(job_id) or {})
+        subs = [Subproblem.from_dict(d) for d in payload]
+        with JobMonitor(
+            store, job_id, interval_s=settings.heartbeat_interval_s, part=idx,
+            base=PLAN_SHARE, weight=PARTS_SHARE, stage=FANOUT_STAGE,
+        ) as monitor:  # fmt: skip
+            results = solve_subproblems(case, subs, monitor.progress)
+        store.save_part(job_id, idx, [r.to_dict() for r in results])
+    except JobCancelledError:
+        return "cancelled"
+    except Exception as exc:
+        log.exception("job %s part %d failed", job_id, idx)
+        store.fail(job_id, f"subproblem group {idx}: {_describe(exc)}")
+        return "failed"
+    if standalone and not store.parts_not_done(job_id):
+        # The chord waiting for the original message of this part may never fire (its worker died).
+        app.send_task(TASK_TUBE_ASSEMBLE, args=[None, job_id], queue=settings.queue)
+    return idx
+
+
+def execute_assembly(ctx: WorkerContext, job_id: str) -> str:
+    """Build the rings from every part's candidates, compare with Monte Carlo, store the tube."""
+    from app.engine import load_case
+    from app.engine.reach import SubproblemResult, TubeSettings, assemble_tube
+
+    store, settings = ctx.store, ctx.settings
+    if not store.claim_assembly(job_id):
+        return "skipped"  # finished, cancelled, or another worker is assembling
+    try:
+        by_part = store.part_results(job_id)
+        if len(by_part) != store.part_count(job_id):
+            # Fired early (a part was re-sent meanwhile): hand liveness back to the parts.
+            store.report_progress(job_id, 0.0, FANOUT_STAGE)
+            return "waiting for parts"
+        spec = store.get_spec(job_id) or {}
+        case = load_case(spec)
+        job = store.get_job(job_id, full=False)
+        assert job is not None
+        tube_settings = TubeSettings.from_job(case, job_settings("tube", spec, len(case.parameter_names)))
+        results = [SubproblemResult.from_dict(d) for idx in sorted(by_part) for d in by_part[idx]]
+        with JobMonitor(
+            store, job_id, interval_s=settings.heartbeat_interval_s,
+            base=ASSEMBLY_BASE, weight=1.0 - ASSEMBLY_BASE, stage_prefix=f"{ASSEMBLY_STAGE}: ",
+        ) as monitor:  # fmt: skip
+            tube = assemble_tube(case, tube_settings, results, monitor.progress)
+        metrics = tube.metrics()
+        store.succeed(
+            job_id, tube.to_geojson(case), summary=metrics, simulations_used=int(metrics.get("simulations", 0))
+        )
+        return "succeeded"
+    except JobCancelledError:
+        return "cancelled"
+    except Exception as exc:
+        log.exception("job %s assembly failed", job_id)
+        store.fail(job_id, f"assembly: {_describe(exc)}")
+        return "failed"

@@ -1,0 +1,96 @@
+"""What each job kind computes: engine calls in, a GeoJSON result and a JSON summary out.
+
+Kept apart from the Celery tasks so that the mapping from a spec to the engine can be read (and run
+from a notebook) without a broker.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+Progress = Callable[[float, str], None]
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """A finished job: the GeoJSON FeatureCollection, a JSON summary and the simulations it used."""
+
+    result: dict[str, Any]
+    summary: dict[str, Any]
+    simulations: int
+
+
+def run_simulate(case: Any, job: dict[str, Any], progress: Progress) -> Outcome:
+    """The nominal descent: its track as a LineString with altitudes, and the landing point."""
+    from app.engine import simulate
+    from app.engine.geo import feature_collection, linestring_feature, point_feature
+
+    progress(0.05, "simulate")
+    traj = simulate(case)
+    step = max(1, len(traj.time_s) // 1000)  # a readable track, not every integrator step
+    keep = list(range(0, len(traj.time_s), step))
+    if keep[-1] != len(traj.time_s) - 1:
+        keep.append(len(traj.time_s) - 1)
+    features = [
+        linestring_feature(
+            traj.lon_deg[keep], traj.lat_deg[keep], {"kind": "nominal"}, altitude_m=traj.altitude_m[keep]
+        )
+    ]
+    summary: dict[str, Any] = {"status": traj.status, "steps": traj.steps, "landing": dict(traj.landing)}
+    if traj.landed:
+        landing = traj.landing
+        features.append(
+            point_feature(
+                landing["lon_deg"],
+                landing["lat_deg"],
+                {"kind": "landing", "altitude_m": case.ground_altitude_m, "time_s": landing["time_s"]},
+            )
+        )
+    progress(1.0, "simulate")
+    return Outcome(feature_collection(features, {"kind": "simulate", **summary}), summary, 1)
+
+
+def run_montecarlo(case: Any, job: dict[str, Any], progress: Progress) -> Outcome:
+    """Target-shooting Monte Carlo: clouds, hulls and landing statistics per altitude."""
+    from app.engine.montecarlo import run_montecarlo as engine_montecarlo
+
+    result = engine_montecarlo(
+        case,
+        int(job["n"]),
+        job.get("altitudes_m"),
+        int(job.get("seed", 0)),
+        progress,
+        parameters=job.get("parameters"),
+        budget=job.get("budget"),
+    )
+    summary = result.to_json(include_points=False)
+    return Outcome(result.to_geojson(case), summary, int(summary.get("n_simulations", result.n + 1)))
+
+
+def run_sensitivity(case: Any, job: dict[str, Any], progress: Progress) -> Outcome:
+    """Sobol' indices; the result has one Feature without geometry that carries them."""
+    from app.engine.sensitivity import run_sobol
+
+    result = run_sobol(
+        case,
+        int(job["n"]),
+        job.get("altitudes_m"),
+        int(job.get("seed", 0)),
+        progress,
+        parameters=job.get("parameters"),
+        budget=job.get("budget"),
+    )
+    doc = result.to_json()
+    # RFC 7946 allows a Feature with a null geometry: the indices are not a place, but the result
+    # endpoint still speaks GeoJSON for every kind.
+    feature = {"type": "Feature", "geometry": None, "properties": {"kind": "sensitivity", **doc}}
+    return Outcome({"type": "FeatureCollection", "features": [feature]}, doc, int(result.n_simulations))
+
+
+LOCAL_RUNNERS: dict[str, Callable[[Any, dict[str, Any], Progress], Outcome]] = {
+    "simulate": run_simulate,
+    "montecarlo": run_montecarlo,
+    "sensitivity": run_sensitivity,
+}
