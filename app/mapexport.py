@@ -56,9 +56,7 @@ class _Graticule(MacroElement):
     """The shared coordinate grid (web/graticule.js), attached once the map variable exists."""
 
     _template = Template(
-        "{% macro script(this, kwargs) %}"
-        "TubesGraticule.attach({{ this._parent.get_name() }}, L);"
-        "{% endmacro %}"
+        "{% macro script(this, kwargs) %}TubesGraticule.attach({{ this._parent.get_name() }}, L);{% endmacro %}"
     )
 
 
@@ -175,9 +173,7 @@ def build_map_html(
     str
         The HTML document. It references no external script or stylesheet.
     """
-    features = [
-        f for f in feature_collection.get("features", []) if isinstance(f, dict) and f.get("geometry")
-    ]
+    features = [f for f in feature_collection.get("features", []) if isinstance(f, dict) and f.get("geometry")]
     bounds = _bounds(features)
 
     fmap = folium.Map(
@@ -203,13 +199,9 @@ def build_map_html(
         folium.TileLayer(tiles=tile_url, attr=attribution, name="Basemap", overlay=False).add_to(fmap)
 
     rings = [
-        f
-        for f in features
-        if _kind(f) in ("ring", "hull") and f["geometry"]["type"] in ("Polygon", "MultiPolygon")
+        f for f in features if _kind(f) in ("ring", "hull") and f["geometry"]["type"] in ("Polygon", "MultiPolygon")
     ]
-    altitudes = [
-        a for a in (_number((f.get("properties") or {}).get("altitude_m")) for f in rings) if a is not None
-    ]
+    altitudes = [a for a in (_number((f.get("properties") or {}).get("altitude_m")) for f in rings) if a is not None]
     low, high = (min(altitudes), max(altitudes)) if altitudes else (0.0, 0.0)
     legend: list[tuple[str, str]] = []
 

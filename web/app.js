@@ -183,7 +183,8 @@
   // ---------------------------------------------------------------- map
 
   function setUpMap() {
-    map = L.map("map", { zoomControl: true, worldCopyJump: true }).setView([42.05, 111.4], 9);
+    // Quarter zoom steps, so a tube fills the view instead of a power-of-two fraction of it.
+    map = L.map("map", { zoomControl: true, worldCopyJump: true, zoomSnap: 0.25 }).setView([42.05, 111.4], 9);
     if (state.config.tile_url) {
       L.tileLayer(state.config.tile_url, {
         maxZoom: 19, attribution: state.config.tile_attribution || "",
@@ -600,8 +601,9 @@
   function renderJobs() {
     var list = $("job-list");
     var jobs = Array.from(state.jobs.values());
-    // Newest first when the server says when; otherwise keep its order.
-    jobs.sort(function (a, b) { return String(b.created_at || "").localeCompare(String(a.created_at || "")); });
+    // Newest first (the server lists that way; jobs we just submitted must slot in too).
+    function created(job) { return String((job.timings && job.timings.created_at) || job.created_at || ""); }
+    jobs.sort(function (a, b) { return created(b).localeCompare(created(a)); });
     jobs.forEach(function (job, index) {
       var id = jobIdOf(job), li = jobItem(id);
       var progress = Math.max(0, Math.min(1, Number(job.progress) || 0));

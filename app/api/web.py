@@ -15,7 +15,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, HTTPException, Query
 from fastapi.responses import FileResponse, HTMLResponse
 
-from app.api.deps import get_store
+from app.api.deps import ReaderDep, SettingsDep, StoreDep
 from app.mapexport import DEFAULT_ATTRIBUTION, build_map_html
 
 WEB_DIR = Path(__file__).resolve().parents[2] / "web"
@@ -25,19 +25,21 @@ TILE_URL_ENV = "TUBES_TILE_URL"
 router = APIRouter()
 
 
-def get_tile_url() -> str:
-    """Basemap tile URL template; "" means no basemap (plain background, grid and scale bar only)."""
-    # Prefer the service's settings object when it carries the field; otherwise read the same
-    # variable directly so the map works whatever the Settings class looks like.
-    try:
-        from app.config import get_settings
+def tile_url_from(settings: object | None) -> str:
+    """Basemap tile URL template; "" means no basemap (plain background, grid and scale bar only).
 
-        value = getattr(get_settings(), "tile_url", None)
-    except ImportError:
-        value = None
+    Taken from the settings' ``tile_url`` when the Settings class has that field, else from the
+    TUBES_TILE_URL variable directly, so the map works whatever the Settings class looks like.
+    """
+    value = getattr(settings, "tile_url", None)
     if value is None:
         value = os.environ.get(TILE_URL_ENV, DEFAULT_TILE_URL)
     return str(value).strip()
+
+
+def get_tile_url(settings: SettingsDep) -> str:
+    """The tile URL of this app's settings."""
+    return tile_url_from(settings)
 
 
 TileUrl = Annotated[str, Depends(get_tile_url)]
@@ -86,12 +88,13 @@ def _message_page(status_code: int, title: str, message: str) -> HTMLResponse:
 )
 def job_map_html(
     job_id: str,
-    store: Annotated[Any, Depends(get_store)],
+    store: StoreDep,
+    _: ReaderDep,
     tile_url: TileUrl,
     download: Annotated[bool, Query(description="send as an attachment")] = False,
 ) -> HTMLResponse:
     """A standalone map of a finished job that opens offline (Leaflet inlined), for mailing or archiving."""
-    job = store.get_job(job_id)
+    job = store.get_job(job_id)  # full record: the result is needed
     if job is None:
         return _message_page(404, "No such job", f"There is no job with id {job_id}.")
     if job.status != "succeeded" or not isinstance(job.result, dict):
@@ -106,9 +109,7 @@ def job_map_html(
             detail = f"Job {job_id} is {job.status} ({percent} %); try again when it has finished."
         return _message_page(409, "No map yet", detail)
     if job.result.get("type") != "FeatureCollection":
-        return _message_page(
-            409, "No map for this job", f"Job {job_id} ({job.kind}) has no geographic result."
-        )
+        return _message_page(409, "No map for this job", f"Job {job_id} ({job.kind}) has no geographic result.")
     page = build_map_html(job.result, tile_url or None, title=f"{job.kind} job {job_id}")
     safe_name = re.sub(r"[^\w.-]", "_", job_id)
     headers = {"Content-Disposition": f'attachment; filename="job-{safe_name}.html"'} if download else None

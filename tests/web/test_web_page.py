@@ -1,0 +1,306 @@
+"""The map page in a real browser against the real server: draw, explore, submit, and say what's wrong."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+from conftest import API_KEY, LiveServer, PageRecord, SeededJobs, screenshot
+
+pytestmark = pytest.mark.timeout(120)
+
+
+def rings_of(result: dict[str, Any]) -> list[dict[str, Any]]:
+    return [f for f in result["features"] if (f.get("properties") or {}).get("kind") == "ring"]
+
+
+def open_job(pg: Any, server: LiveServer, job_id: str) -> None:
+    pg.goto(f"{server.url}/#job={job_id}")
+    pg.wait_for_selector("body[data-ready='1']")
+
+
+def wait_for_message(pg: Any, pattern: str) -> str:
+    """Wait until the message box says something matching `pattern`; return its text."""
+    pg.wait_for_function("p => new RegExp(p).test(document.getElementById('message').textContent)", arg=pattern)
+    return str(pg.inner_text("#message"))
+
+
+def test_page_draws_a_ring_per_altitude_with_no_foreign_request(
+    page: tuple[Any, PageRecord], live_server: LiveServer, seeded: SeededJobs
+) -> None:
+    pg, record = page
+    open_job(pg, live_server, seeded.finished)
+    rings = rings_of(seeded.result)
+    pg.wait_for_function(f"document.querySelectorAll('path.tube-ring').length === {len(rings)}")
+    # Let idle polls and any lazy loads happen before judging the traffic.
+    pg.wait_for_timeout(500)
+    path = screenshot(pg, "tube-page.png")
+
+    assert record.foreign() == [], f"requests off 127.0.0.1: {record.foreign()}"
+    assert record.failed == []
+    assert record.errors == []
+    assert path.stat().st_size > 10_000
+    # Offline furniture: a scale bar and a coordinate grid with labels, and a legend per ring.
+    assert pg.locator(".leaflet-control-scale-line").count() == 1
+    assert pg.locator("path.graticule-line").count() >= 4
+    assert pg.locator(".graticule-label").count() >= 2
+    assert pg.locator(".tubes-legend div").count() == len(rings)
+    assert pg.locator("path.tube-nominal").count() == 1
+    assert pg.locator("path.tube-landing").count() == 1
+    # Each ring is drawn in its own altitude colour.
+    strokes = set(pg.eval_on_selector_all("path.tube-ring", "ps => ps.map(p => p.getAttribute('stroke'))"))
+    assert len(strokes) == len(rings)
+
+
+def test_ring_tooltip_gives_altitude_area_and_monte_carlo_share(
+    page: tuple[Any, PageRecord], live_server: LiveServer, seeded: SeededJobs
+) -> None:
+    pg, _ = page
+    open_job(pg, live_server, seeded.finished)
+    top = max(rings_of(seeded.result), key=lambda f: f["properties"]["altitude_m"])
+    pg.wait_for_selector("path.tube-ring")
+    # Leave only the top ring on the map (through the page's own toggles), then hover its middle.
+    for toggle in ("#toggle-slider", "#toggle-nominal", "#toggle-landing"):
+        pg.uncheck(toggle)
+    toggles = pg.locator("#altitude-toggles input[type=checkbox]")
+    for i in range(toggles.count()):
+        if float(toggles.nth(i).get_attribute("data-altitude") or "nan") != top["properties"]["altitude_m"]:
+            toggles.nth(i).uncheck()
+    assert pg.locator("path.tube-ring").count() == 1
+    box = pg.locator("path.tube-ring").bounding_box()
+    assert box is not None
+    pg.mouse.move(box["x"] + box["width"] / 2 - 2, box["y"] + box["height"] / 2)
+    pg.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    text = pg.wait_for_selector(".leaflet-tooltip").inner_text()
+    assert f"{round(top['properties']['altitude_m']):,} m" in text
+    assert re.search(r"area [\d.]+ km²", text)
+    assert f"Monte Carlo inside {100 * top['properties']['mc_inside_share']:.1f} %" in text
+
+
+def test_altitude_toggle_hides_and_shows_its_ring(
+    page: tuple[Any, PageRecord], live_server: LiveServer, seeded: SeededJobs
+) -> None:
+    pg, _ = page
+    open_job(pg, live_server, seeded.finished)
+    n = len(rings_of(seeded.result))
+    pg.wait_for_function(f"document.querySelectorAll('path.tube-ring').length === {n}")
+    toggles = pg.locator("#altitude-toggles input[type=checkbox]")
+    assert toggles.count() == n
+    toggles.nth(1).uncheck()
+    assert pg.locator("path.tube-ring").count() == n - 1
+    pg.uncheck("#toggle-montecarlo")
+    pg.uncheck("#toggle-nominal")
+    assert pg.locator("path.tube-nominal").count() == 0
+    toggles.nth(1).check()
+    pg.check("#toggle-nominal")
+    assert pg.locator("path.tube-ring").count() == n
+    assert pg.locator("path.tube-nominal").count() == 1
+
+
+def test_slider_moves_the_interpolated_ring(
+    page: tuple[Any, PageRecord], live_server: LiveServer, seeded: SeededJobs
+) -> None:
+    pg, _ = page
+    open_job(pg, live_server, seeded.finished)
+    rings = sorted(rings_of(seeded.result), key=lambda f: f["properties"]["altitude_m"])
+    slider_ring = pg.wait_for_selector("path.tube-slider-ring")
+    slider = pg.locator("#altitude-slider")
+    assert not slider.is_disabled()
+    middle = slider_ring.get_attribute("d")
+
+    slider.focus()
+    pg.keyboard.press("Home")
+    low = slider_ring.get_attribute("d")
+    assert pg.input_value("#altitude-slider") == str(int(rings[0]["properties"]["altitude_m"]))
+    assert "computed ring" in pg.inner_text("#slider-info")
+    pg.keyboard.press("End")
+    high = slider_ring.get_attribute("d")
+    pg.keyboard.press("ArrowLeft")
+    near_top = slider_ring.get_attribute("d")
+    assert len({middle, low, high, near_top}) == 4, "every slider position must redraw the ring"
+    assert "interpolated between" in pg.inner_text("#slider-info")
+    assert re.search(r"[\d,]+ m", pg.inner_text("#altitude-value"))
+
+    # The interpolation itself: vertex-wise linear blend of the two neighbouring rings.
+    lo, hi = rings[0], rings[1]
+    a0, a1 = lo["properties"]["altitude_m"], hi["properties"]["altitude_m"]
+    alt = a0 + 0.25 * (a1 - a0)
+    got = pg.evaluate(
+        """([rings, alt]) => TubesApp.interpolateRing(rings.map(r => ({alt: r[0], coords: r[1]})), alt).coords""",
+        [[[r["properties"]["altitude_m"], r["geometry"]["coordinates"][0][:-1]] for r in rings], alt],
+    )
+    v0, v1 = lo["geometry"]["coordinates"][0], hi["geometry"]["coordinates"][0]
+    assert len(got) == len(v0) - 1
+    for j in (0, len(got) // 3, len(got) - 1):
+        for k in (0, 1):
+            assert got[j][k] == pytest.approx(0.75 * v0[j][k] + 0.25 * v1[j][k], abs=1e-9)
+
+
+def test_downloads_give_the_result_as_geojson_and_kml(
+    page: tuple[Any, PageRecord], live_server: LiveServer, seeded: SeededJobs
+) -> None:
+    pg, _ = page
+    open_job(pg, live_server, seeded.finished)
+    pg.wait_for_selector("path.tube-ring")
+    with pg.expect_download() as info:
+        pg.click("#download-geojson")
+    saved = json.loads(Path(info.value.path()).read_text())
+    assert saved["type"] == "FeatureCollection"
+    assert len(rings_of(saved)) == len(rings_of(seeded.result))
+    assert info.value.suggested_filename.endswith(".geojson")
+    with pg.expect_download() as info:
+        pg.click("#download-kml")
+    assert "<kml" in Path(info.value.path()).read_text()
+    with pg.expect_download() as info:
+        pg.click("#open-maphtml")
+    assert "<html" in Path(info.value.path()).read_text().lower()
+
+
+def test_submitting_the_form_creates_a_tube_job(
+    page: tuple[Any, PageRecord], live_server: LiveServer, seeded: SeededJobs
+) -> None:
+    pg, _ = page
+    pg.goto(live_server.url + "/")
+    pg.wait_for_selector("body[data-ready='1']")
+    assert pg.input_value("#wind-speed") != "", "the CE-5 case fills the form on load"
+    pg.fill("#job-altitudes", "8000, 5000, 2500")
+    pg.fill("#job-budget", "5000")
+    pg.fill("#job-n", "100")
+    pg.fill("#job-generations", "2")
+    first_half_width = pg.locator("#uncertainty-table input[type=number]").first
+    first_half_width.fill("7.5")
+    pg.fill("#api-key", API_KEY)
+    # A value the server refuses: its 422 names the field, and the page passes that on.
+    pg.fill("#job-population", "5")
+    pg.click("#submit-job")
+    assert "spec.job.population" in wait_for_message(pg, "not accepted")
+    pg.fill("#job-population", "10")
+    with pg.expect_response(lambda r: r.url.endswith("/api/v1/jobs") and r.request.method == "POST") as info:
+        pg.click("#submit-job")
+    response = info.value
+    assert response.status == 202, response.text()
+    body = response.request.post_data_json
+    assert body["kind"] == "tube"
+    assert body["spec"]["job"]["altitudes_m"] == [8000, 5000, 2500]
+    assert body["spec"]["job"]["budget"] == 5000
+    assert body["spec"]["job"]["n"] == 100
+    assert body["spec"]["uncertainty"][0]["half_width"] == 7.5
+    text = wait_for_message(pg, "submitted")
+    job_id = re.search(r"Job (\S+) submitted", text).group(1)  # type: ignore[union-attr]
+    pg.wait_for_selector(f"#job-list li[data-job-id='{job_id}']")
+
+    # The server holds it, as a tube job with the edited spec.
+    job = httpx.get(f"{live_server.url}/api/v1/jobs/{job_id}").json()
+    assert job["kind"] == "tube"
+    assert job["status"] in ("queued", "running", "succeeded", "failed")
+    httpx.delete(f"{live_server.url}/api/v1/jobs/{job_id}", headers={"Authorization": f"Bearer {API_KEY}"})
+
+
+def test_wrong_api_key_is_said_plainly(
+    page: tuple[Any, PageRecord], live_server: LiveServer, seeded: SeededJobs
+) -> None:
+    pg, _ = page
+    pg.goto(live_server.url + "/")
+    pg.wait_for_selector("body[data-ready='1']")
+    pg.fill("#api-key", "not-the-key")
+    pg.click("#submit-job")
+    text = wait_for_message(pg, "API key was rejected")
+    assert "HTTP 401" in text or "HTTP 403" in text
+    assert "error" in (pg.get_attribute("#message", "class") or "")
+    assert pg.is_visible("#message")
+    assert "invalid" in (pg.get_attribute("#api-key", "class") or "")
+    # No key at all is caught before anything is sent.
+    pg.fill("#api-key", "")
+    pg.click("#submit-job")
+    wait_for_message(pg, "Enter the API key")
+
+
+def test_missing_failed_and_running_jobs_are_said_plainly(
+    page: tuple[Any, PageRecord], live_server: LiveServer, seeded: SeededJobs
+) -> None:
+    pg, record = page
+    pg.goto(live_server.url + "/")
+    pg.wait_for_selector("body[data-ready='1']")
+
+    pg.fill("#open-id", "no-such-job")
+    pg.click("#open-button")
+    wait_for_message(pg, "There is no job with id no-such-job")
+
+    pg.fill("#open-id", seeded.failed)
+    pg.click("#open-button")
+    assert seeded.failed_error in wait_for_message(pg, "failed")
+
+    pg.fill("#open-id", seeded.running)
+    pg.click("#open-button")
+    text = wait_for_message(pg, "still running")
+    assert "42 %" in text
+
+    # ... and the page keeps working: the finished job still opens.
+    pg.fill("#open-id", seeded.finished)
+    pg.click("#open-button")
+    wait_for_message(pg, "Showing job")
+    assert pg.locator("path.tube-ring").count() == len(rings_of(seeded.result))
+    assert record.errors == []
+
+
+def test_job_list_progress_bar_follows_the_running_job(
+    page: tuple[Any, PageRecord], live_server: LiveServer, seeded: SeededJobs
+) -> None:
+    from app.store import JobStore
+
+    pg, _ = page
+    store = JobStore(live_server.store_url)
+    job_id = "web-progress-" + seeded.running[:8]
+    store.create_job(job_id, "tube", {"name": "ce5"})
+    store.claim(job_id, "web-tests", stale_after_s=3600, max_attempts=3)
+    store.report_progress(job_id, 0.25, "generation 25")
+    try:
+        pg.goto(f"{live_server.url}/#job={job_id}")  # waiting on a running job: polls quickly
+        item = f"#job-list li[data-job-id='{job_id}']"
+        pg.wait_for_selector(item)
+        pg.wait_for_selector(f"{item}[data-progress='0.250']")
+        store.report_progress(job_id, 0.8, "generation 80")
+        pg.wait_for_selector(f"{item}[data-progress='0.800']", timeout=8000)
+        assert "generation 80" in pg.inner_text(f"{item} .job-stage")
+        pg.wait_for_timeout(400)  # the bar's width eases in
+        bar = pg.locator(f"{item} .bar").bounding_box()
+        fill = pg.locator(f"{item} .bar > div").bounding_box()
+        assert bar is not None and fill is not None
+        assert fill["width"] / bar["width"] == pytest.approx(0.8, abs=0.02)
+        store.succeed(job_id, seeded.result)
+        # It was waited for, so it opens by itself once finished.
+        pg.wait_for_function(f"document.querySelectorAll('path.tube-ring').length === {len(rings_of(seeded.result))}")
+        assert pg.inner_text(f"{item} .status") == "succeeded"
+    finally:
+        store.dispose()
+
+
+def test_results_without_rings_still_show_what_they_have(
+    page: tuple[Any, PageRecord], live_server: LiveServer, seeded: SeededJobs
+) -> None:
+    pg, record = page
+    open_job(pg, live_server, seeded.simulate)
+    wait_for_message(pg, "Showing job")
+    assert pg.locator("path.tube-nominal").count() == 1
+    assert pg.locator("path.tube-landing").count() == 1
+    assert pg.locator("path.tube-ring").count() == 0
+    assert pg.is_disabled("#altitude-slider")
+    assert "two altitudes" in pg.inner_text("#slider-info")
+
+    pg.fill("#open-id", seeded.montecarlo)
+    pg.click("#open-button")
+    wait_for_message(pg, f"Showing job {seeded.montecarlo}")
+    n_hulls = len(rings_of(seeded.result))
+    assert pg.locator("path.tube-hull").count() == n_hulls
+    assert pg.locator("path.tube-nominal").count() == 0, "the previous job's layers are gone"
+    assert pg.is_disabled("#altitude-slider")
+    assert pg.locator(".leaflet-overlay-pane canvas").count() == 1, "the cloud is drawn"
+
+    pg.fill("#open-id", seeded.sensitivity)
+    pg.click("#open-button")
+    wait_for_message(pg, "has no map result")
+    assert record.errors == []
