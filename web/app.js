@@ -99,13 +99,16 @@
   function fmtAlt(m) { return Math.round(m).toLocaleString("en-US") + " m"; }
 
   function fmtArea(m2) {
-    if (m2 === null || m2 === undefined || !isFinite(m2)) return "n/a";
+    if (num(m2) === null) return "n/a";
     return m2 >= 1e6 ? (m2 / 1e6).toPrecision(3) + " km²" : Math.round(m2).toLocaleString("en-US") + " m²";
   }
 
   function fmtShare(x) {
-    return (x === null || x === undefined || !isFinite(x)) ? "n/a" : (100 * x).toFixed(1) + " %";
+    return num(x) === null ? "n/a" : (100 * x).toFixed(1) + " %";
   }
+
+  /** x when it is a finite number, else null (results may carry null for "not computed"). */
+  function num(x) { return typeof x === "number" && isFinite(x) ? x : null; }
 
   function colourAt(alt, low, high) {
     var t = high > low ? Math.min(1, Math.max(0, (alt - low) / (high - low))) : 0.5;
@@ -210,10 +213,10 @@
       var box = L.DomUtil.create("div", "tubes-legend");
       box.appendChild(el("b", { text: "Altitude" }));
       rows.forEach(function (r) {
-        var sw = el("span", { className: "swatch" });
+        var sw = el("span", { className: "swatch" + (r.line ? " swatch-" + r.line : "") });
         sw.style.borderColor = r.colour;
-        sw.style.background = r.colour + "33";
-        box.appendChild(el("div", {}, [sw, document.createTextNode(r.label)]));
+        sw.style.background = r.line === "dot" ? r.colour : r.line ? "transparent" : r.colour + "33";
+        box.appendChild(el("div", { className: r.line ? "legend-line" : "legend-ring" }, [sw, document.createTextNode(r.label)]));
       });
       return box;
     };
@@ -236,15 +239,18 @@
     var features = (fc && Array.isArray(fc.features) ? fc.features : []).filter(function (f) {
       return f && f.geometry && f.geometry.coordinates;
     });
-    var res = { all: [], rings: [], ringLayers: [], cloud: [], nominal: [], landing: [], slider: null };
+    var res = { all: [], rings: [], cloud: [], nominal: [], landing: [], slider: null };
     state.result = res;
 
     var polygons = features.filter(function (f) {
       var k = kindOf(f);
       return (k === "ring" || k === "hull") && (f.geometry.type === "Polygon" || f.geometry.type === "MultiPolygon");
     });
-    var alts = polygons.map(function (f) { return Number((f.properties || {}).altitude_m); }).filter(isFinite);
-    var low = Math.min.apply(null, alts.concat([Infinity])), high = Math.max.apply(null, alts.concat([-Infinity]));
+    var alts = polygons.map(function (f) { return num((f.properties || {}).altitude_m); }).filter(function (a) {
+      return a !== null;
+    });
+    // The colour scale spans the rings' altitudes (with none, every colour is the middle one).
+    var low = alts.length ? Math.min.apply(null, alts) : 0, high = alts.length ? Math.max.apply(null, alts) : 0;
     var legendRows = [];
 
     polygons.slice().sort(function (a, b) {
@@ -260,7 +266,7 @@
         return openRing(poly[0]);
       });
       var coords = exteriors[0];
-      var area = isFinite(props.ring_area_m2) && props.ring_area_m2 !== null ? props.ring_area_m2
+      var area = num(props.ring_area_m2) !== null ? props.ring_area_m2
         : exteriors.reduce(function (sum, ring) { return sum + ringArea(ring); }, 0);
       var label = isFinite(alt) ? fmtAlt(alt) : "ring";
       // Leaflet reads [[ring], [ring]] as several polygons but [ring, ring] as one with a hole.
@@ -273,12 +279,10 @@
       layer.bindTooltip(
         "<b>" + label + (hull ? " (Monte Carlo hull)" : "") + "</b><br>area " + fmtArea(area) +
         "<br>Monte Carlo inside " + fmtShare(props.mc_inside_share) +
-        (isFinite(props.area_over_mc_hull) && props.area_over_mc_hull !== null
-          ? "<br>area / MC hull " + Number(props.area_over_mc_hull).toFixed(2) : ""),
+        (num(props.area_over_mc_hull) !== null ? "<br>area / MC hull " + props.area_over_mc_hull.toFixed(2) : ""),
         { sticky: true });
       layer.addTo(map);
       res.all.push(layer);
-      res.ringLayers.push(layer);
       legendRows.push({ colour: colour, label: label + (hull ? " (hull)" : "") });
       if (!hull && !multi && isFinite(alt)) res.rings.push({ alt: alt, coords: coords, area: area, colour: colour });
 
@@ -291,8 +295,6 @@
       $("altitude-toggles").appendChild(toggle);
       bindToggle(box, [layer]);
     });
-    if (legendRows.length) showLegend(legendRows);
-
     features.forEach(function (f) {
       var k = kindOf(f), g = f.geometry;
       if (k === "montecarlo" && (g.type === "MultiPoint" || g.type === "Point")) {
@@ -317,9 +319,11 @@
         res.all.push(line);
       } else if (k === "landing" && g.type === "Point") {
         var ll = [g.coordinates[1], g.coordinates[0]];
+        var ground = num((f.properties || {}).altitude_m);
         var mark = L.circleMarker(ll, {
           radius: 6, color: "#fff", weight: 2, fillColor: "#d62728", fillOpacity: 1, className: "tube-landing",
-        }).bindTooltip("Landing " + ll[0].toFixed(5) + "°, " + ll[1].toFixed(5) + "°");
+        }).bindTooltip("<b>Landing</b> " + ll[0].toFixed(5) + "°, " + ll[1].toFixed(5) + "°" +
+          (ground !== null ? "<br>at " + fmtAlt(ground) : ""));
         mark.addTo(map);
         res.landing.push(mark);
         res.all.push(mark);
@@ -330,6 +334,12 @@
     bindToggle($("toggle-landing"), res.landing);
 
     setUpSlider(res);
+
+    // The legend names every kind of line on the map, not only the altitude colours.
+    if (res.slider) legendRows.push({ colour: "#d62728", label: "slider altitude", line: "dashed" });
+    if (res.nominal.length) legendRows.push({ colour: "#111111", label: "nominal trajectory", line: "dashed" });
+    if (res.landing.length) legendRows.push({ colour: "#d62728", label: "landing", line: "dot" });
+    if (legendRows.length) showLegend(legendRows);
 
     var bounds = L.latLngBounds([]);
     res.all.forEach(function (layer) {

@@ -163,3 +163,19 @@ def test_altitude_colours_span_the_palette() -> None:
     assert altitude_colour(0, 0, 10) == "#440154"
     assert altitude_colour(10, 0, 10) == "#fde725"
     assert altitude_colour(5, 5, 5) == altitude_colour(0, -1, 1)
+
+
+def test_config_endpoint_reports_the_tile_url_setting(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    from fastapi.testclient import TestClient
+
+    from app.api.main import create_app
+
+    monkeypatch.setenv(TILE_URL_ENV, "http://127.0.0.1:9/{z}/{x}/{y}.png")
+    monkeypatch.setenv("TUBES_API_KEYS", "k")
+    monkeypatch.setenv("TUBES_DATA_DIR", str(tmp_path))
+    monkeypatch.delenv("DATABASE_URL", raising=False)
+    monkeypatch.delenv("REDIS_URL", raising=False)
+    client = TestClient(create_app())  # no lifespan: the config route needs neither store nor broker
+    config = client.get("/api/v1/config").json()
+    assert config["tile_url"] == "http://127.0.0.1:9/{z}/{x}/{y}.png"
+    assert config["tile_attribution"]

@@ -48,7 +48,8 @@ def test_page_draws_a_ring_per_altitude_with_no_foreign_request(
     assert pg.locator(".leaflet-control-scale-line").count() == 1
     assert pg.locator("path.graticule-line").count() >= 4
     assert pg.locator(".graticule-label").count() >= 2
-    assert pg.locator(".tubes-legend div").count() == len(rings)
+    assert pg.locator(".tubes-legend .legend-ring").count() == len(rings)
+    assert pg.locator(".tubes-legend .legend-line").count() == 3  # slider ring, nominal, landing
     assert pg.locator("path.tube-nominal").count() == 1
     assert pg.locator("path.tube-landing").count() == 1
     # Each ring is drawn in its own altitude colour.
@@ -304,3 +305,29 @@ def test_results_without_rings_still_show_what_they_have(
     pg.click("#open-button")
     wait_for_message(pg, "has no map result")
     assert record.errors == []
+
+
+# A 1x1 transparent PNG, served for every tile request below.
+TILE_PNG = bytes.fromhex(
+    "89504e470d0a1a0a0000000d49484452000000010000000108060000001f15c4890000000d49444154789c6360000002"
+    "000154a24f5d0000000049454e44ae426082"
+)
+
+
+def test_basemap_comes_from_the_configured_tile_url_only(
+    page: tuple[Any, PageRecord], live_server: LiveServer, seeded: SeededJobs
+) -> None:
+    pg, record = page
+    tile_url = f"{live_server.url}/test-tiles/{{z}}/{{x}}/{{y}}.png"
+    # The server under test has no basemap; answer the page's config as a server with one would.
+    pg.route(
+        "**/api/v1/config",
+        lambda route: route.fulfill(json={"tile_url": tile_url, "tile_attribution": "test tiles"}),
+    )
+    pg.route("**/test-tiles/**", lambda route: route.fulfill(body=TILE_PNG, content_type="image/png"))
+    open_job(pg, live_server, seeded.finished)
+    pg.wait_for_selector("img.leaflet-tile-loaded")
+    tiles = [u for u in record.requests if "/test-tiles/" in u]
+    assert tiles and all(re.search(r"/test-tiles/\d+/\d+/\d+\.png$", u) for u in tiles)
+    assert record.foreign() == []
+    assert "test tiles" in pg.inner_text(".leaflet-control-attribution")
