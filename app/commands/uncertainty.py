@@ -194,11 +194,12 @@ def sensitivity(
     out.mkdir(parents=True, exist_ok=True)
     (out / "sobol.json").write_text(json.dumps(res.to_json(), indent=1))
     land = res.indices[LANDING_OUTPUT]
-    plot_sobol_bars(land, out / "sobol.png")
+    title = f"Sobol' indices of {LANDING_OUTPUT} (N = {res.n_base}; * = selected for the tube, any output)"
+    plot_sobol_bars(land, out / "sobol.png", title, res.selected)
     plot_sobol_map(res, out / "sobol_map.png")
 
     table = Table(title=f"Sobol' indices of {LANDING_OUTPUT}, N = {res.n_base}, runs {res.n_simulations}")
-    for col in ("parameter", "S1", "+-", "ST", "+-", "selected"):
+    for col in ("parameter", "S1", "+-", "ST", "+-", "selected (any output)"):
         table.add_column(col, justify="right")
     for i, name in enumerate(land.names):
         table.add_row(

@@ -7,6 +7,7 @@ safe in worker threads.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -28,8 +29,17 @@ def _figure(width_in: float, height_in: float) -> Any:
     return fig
 
 
-def plot_sobol_bars(indices: SobolIndices, path: str | Path, title: str | None = None) -> Path:
-    """Grouped bars of S1 and ST per parameter with their confidence intervals; returns the path."""
+def plot_sobol_bars(
+    indices: SobolIndices,
+    path: str | Path,
+    title: str | None = None,
+    selected: Sequence[str] | None = None,
+) -> Path:
+    """Grouped bars of S1 and ST per parameter with their confidence intervals; returns the path.
+
+    ``selected`` (default: this output's own screening) is marked with a star.
+    """
+    marked = set(indices.selected if selected is None else selected)
     names = list(indices.names)
     x = np.arange(len(names))
     fig = _figure(max(6.0, 0.8 * len(names) + 2.0), 4.2)
@@ -38,7 +48,7 @@ def plot_sobol_bars(indices: SobolIndices, path: str | Path, title: str | None =
     ax.bar(x - w / 2, indices.S1, w, yerr=indices.S1_conf, capsize=3, label="first order S1", color="#4c72b0")
     ax.bar(x + w / 2, indices.ST, w, yerr=indices.ST_conf, capsize=3, label="total ST", color="#dd8452")
     for i, name in enumerate(names):
-        if name in indices.selected:
+        if name in marked:
             ax.annotate("*", (x[i] + w / 2, max(indices.ST[i], 0.0)), ha="center", va="bottom", fontsize=14)
     ax.set_xticks(x, names, rotation=35, ha="right")
     ax.set_ylabel("Sobol' index")
