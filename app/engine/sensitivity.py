@@ -30,6 +30,7 @@ from SALib.analyze import sobol as sobol_analyze
 from SALib.sample import sobol as sobol_sample
 
 from app.engine.footprint import json_safe
+from app.engine.montecarlo import resolve_altitudes
 from app.engine.sampling import (
     SamplingError,
     SeedLike,
@@ -376,7 +377,7 @@ def run_sobol(
     budget: int | None = None,
     threshold: float = ST_THRESHOLD,
     cumulative_share: float = CUMULATIVE_SHARE,
-    chunk: int = 2048,
+    chunk: int | None = None,
     simulate: Callable[..., Any] | None = None,
 ) -> SobolResult:
     """Sobol' indices of the case's landing distance and east/north displacements (paper section 3).
@@ -399,6 +400,8 @@ def run_sobol(
         Maximum number of sampled simulations; N (k + 2) above it raises (the nominal run is extra).
     threshold, cumulative_share : float
         Screening rule, see :func:`screen`.
+    chunk : int, optional
+        Rows per ``simulate_batch`` call (default about N (k + 2) / 20, at least 256).
     simulate : callable, optional
         Stand-in for ``app.engine.simulate_batch`` (tests).
 
@@ -408,8 +411,6 @@ def run_sobol(
         Field ``n`` (not a power of two, over budget), ``parameters[i]`` (unknown name),
         ``uncertainty[i].half_width`` (negative) or ``altitudes_m``.
     """
-    from app.engine.montecarlo import resolve_altitudes
-
     all_specs = as_specs(case.uncertainty)
     cols = select_parameters(all_specs, parameters)
     specs = tuple(all_specs[c] for c in cols)
@@ -455,7 +456,8 @@ def run_sobol(
         n,
         seed,
         out_names,
-        chunk=chunk,
+        # About 20 progress updates, yet rows enough per call to keep the numba threads busy.
+        chunk=chunk if chunk is not None else max(256, math.ceil(n * (k + 2) / 20)),
         threshold=threshold,
         cumulative_share=cumulative_share,
         progress=progress,
