@@ -8,7 +8,7 @@ from typing import Any
 
 import httpx
 import pytest
-from conftest import LiveServer, SeededJobs, screenshot
+from web_support import LiveServer, SeededJobs, screenshot
 from web_synthetic import synthetic_tube
 
 from app.api.web import DEFAULT_TILE_URL, TILE_URL_ENV, tile_url_from

@@ -9,7 +9,7 @@ from typing import Any
 
 import httpx
 import pytest
-from conftest import API_KEY, LiveServer, PageRecord, SeededJobs, screenshot
+from web_support import API_KEY, LiveServer, PageRecord, SeededJobs, screenshot
 
 pytestmark = pytest.mark.timeout(120)
 
