@@ -106,6 +106,8 @@ class SobolIndices:
         Variance of the output over the A and B rows, in the output's unit squared.
     selected : tuple of str
         Parameters kept by the screening rule on this output.
+    S2, S2_conf : (k, k) arrays or None
+        Second-order indices (upper triangle) when requested, else None.
     """
 
     output: str
@@ -118,26 +120,27 @@ class SobolIndices:
     n_dropped: int
     variance: float
     selected: tuple[str, ...] = ()
+    S2: NDArray[np.float64] | None = None
+    S2_conf: NDArray[np.float64] | None = None
 
     def to_json(self) -> dict[str, Any]:
         """JSON-able dict: names, S1, S1_conf, ST, ST_conf (lists in ``names`` order), counts."""
 
-        def clean(a: NDArray[np.float64]) -> list[float | None]:
-            return [None if not math.isfinite(v) else float(v) for v in a]
-
-        return json_safe(
-            {
-                "names": list(self.names),
-                "S1": clean(self.S1),
-                "S1_conf": clean(self.S1_conf),
-                "ST": clean(self.ST),
-                "ST_conf": clean(self.ST_conf),
-                "n_base": self.n_base,
-                "n_dropped": self.n_dropped,
-                "variance": self.variance,
-                "selected": list(self.selected),
-            }
-        )
+        doc: dict[str, Any] = {
+            "names": list(self.names),
+            "S1": self.S1.tolist(),
+            "S1_conf": self.S1_conf.tolist(),
+            "ST": self.ST.tolist(),
+            "ST_conf": self.ST_conf.tolist(),
+            "n_base": self.n_base,
+            "n_dropped": self.n_dropped,
+            "variance": self.variance,
+            "selected": list(self.selected),
+        }
+        if self.S2 is not None and self.S2_conf is not None:
+            doc["S2"] = self.S2.tolist()
+            doc["S2_conf"] = self.S2_conf.tolist()
+        return json_safe(doc)
 
 
 def screen(
@@ -200,28 +203,31 @@ def _indices_one(
     conf_level: float,
     num_resamples: int,
     seed: int,
+    second_order: bool = False,
 ) -> SobolIndices:
-    step = k + 2
+    step = 2 * k + 2 if second_order else k + 2
     groups = y.reshape(-1, step)
     ok = np.all(np.isfinite(groups), axis=1)
     n_base, n_dropped = int(ok.sum()), int((~ok).sum())
     kept = groups[ok]
     nan_k = np.full(k, np.nan)
+    nan_kk = np.full((k, k), np.nan) if second_order else None
     if n_base < 2:
-        return SobolIndices(output, names, nan_k, nan_k, nan_k, nan_k, n_base, n_dropped, math.nan)
+        return SobolIndices(output, names, nan_k, nan_k, nan_k, nan_k, n_base, n_dropped, math.nan, (), nan_kk, nan_kk)
     ab = np.concatenate([kept[:, 0], kept[:, -1]])
     variance = float(np.var(ab))
     if not variance > 0.0:
         # A constant output has no variance to apportion: every parameter explains none of it.
         zero = np.zeros(k)
-        return SobolIndices(output, names, zero, zero, zero, zero, n_base, n_dropped, variance)
+        zero_kk = np.zeros((k, k)) if second_order else None
+        return SobolIndices(output, names, zero, zero, zero, zero, n_base, n_dropped, variance, (), zero_kk, zero_kk)
     problem = {"num_vars": k, "names": list(names), "bounds": [[0.0, 1.0]] * k}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         res = sobol_analyze.analyze(
             problem,
             kept.reshape(-1),
-            calc_second_order=False,
+            calc_second_order=second_order,
             num_resamples=num_resamples,
             conf_level=conf_level,
             seed=seed,
@@ -236,6 +242,8 @@ def _indices_one(
         n_base=n_base,
         n_dropped=n_dropped,
         variance=variance,
+        S2=np.asarray(res["S2"], dtype=np.float64) if second_order else None,
+        S2_conf=np.asarray(res["S2_conf"], dtype=np.float64) if second_order else None,
     )
 
 
@@ -252,6 +260,7 @@ def sobol_analysis(
     threshold: float = ST_THRESHOLD,
     cumulative_share: float = CUMULATIVE_SHARE,
     progress: Progress | None = None,
+    second_order: bool = False,
 ) -> dict[str, SobolIndices]:
     """Sobol' S1 and ST of a vectorised model whose inputs follow ``specs``' marginals.
 
@@ -263,13 +272,16 @@ def sobol_analysis(
     specs : sequence of UncertainSpec
         Marginal distribution of each input (truncated Gaussian or uniform), in column order.
     n : int
-        Base sample count N, a power of two; the model runs N (k + 2) times (second order off).
+        Base sample count N, a power of two; the model runs N (k + 2) times, 2N (k + 1) with
+        ``second_order``.
     seed : int
         Seeds the scrambled Sobol' design and the bootstrap; same seed, same indices.
     output_names : sequence of str, optional
         Names of the model's output columns (default ``y0``, ``y1``, ...).
     conf_level, num_resamples : float, int
         Bootstrap confidence level and number of resamples for ``S1_conf`` and ``ST_conf``.
+    second_order : bool
+        Also estimate the pairwise indices S2 (off by default: it nearly doubles the runs).
 
     Returns
     -------
@@ -280,7 +292,7 @@ def sobol_analysis(
     specs = tuple(specs)
     k = len(specs)
     names = tuple(s.name for s in specs)
-    unit = sobol_unit_design(k, n, seed)
+    unit = sobol_unit_design(k, n, seed, calc_second_order=second_order)
     X = unit_to_deviation(specs, unit)
     Y = _evaluate(model, X, chunk, progress, "sobol: evaluate")
     cols = [f"y{i}" for i in range(Y.shape[1])] if output_names is None else list(output_names)
@@ -288,7 +300,7 @@ def sobol_analysis(
         raise ValueError(f"model gave {Y.shape[1]} outputs but {len(cols)} names")
     out: dict[str, SobolIndices] = {}
     for j, name in enumerate(cols):
-        idx = _indices_one(name, names, Y[:, j], k, conf_level, num_resamples, seed)
+        idx = _indices_one(name, names, Y[:, j], k, conf_level, num_resamples, seed, second_order)
         out[name] = _with_selection(idx, threshold, cumulative_share)
     if progress is not None:
         progress(1.0, "sobol: indices")
@@ -311,7 +323,7 @@ class SobolResult:
     n_base : int
         Base sample count N (power of two).
     n_simulations : int
-        Simulations run, N (k + 2) + 1 (the nominal).
+        Simulations run: N (k + 2) + 1, or 2N (k + 1) + 1 with second order (the + 1 is the nominal).
     n_failed : int
         Simulations that failed (their groups are dropped in every output).
     altitudes_m : tuple of float
@@ -340,7 +352,8 @@ class SobolResult:
         """The ``sobol.json`` document: ``outputs[name]`` with names/S1/S1_conf/ST/ST_conf, ``selected``."""
         return json_safe(
             {
-                "method": "sobol (SALib, Saltelli design, Jansen/Saltelli estimators, second order off)",
+                "method": "sobol (SALib, Saltelli design, Saltelli 2010 S1 / Jansen ST estimators)",
+                "second_order": any(idx.S2 is not None for idx in self.indices.values()),
                 "names": list(self.names),
                 "n_base": self.n_base,
                 "n_simulations": self.n_simulations,
@@ -379,6 +392,7 @@ def run_sobol(
     cumulative_share: float = CUMULATIVE_SHARE,
     chunk: int | None = None,
     simulate: Callable[..., Any] | None = None,
+    second_order: bool = False,
 ) -> SobolResult:
     """Sobol' indices of the case's landing distance and east/north displacements (paper section 3).
 
@@ -404,6 +418,8 @@ def run_sobol(
         Rows per ``simulate_batch`` call (default about N (k + 2) / 20, at least 256).
     simulate : callable, optional
         Stand-in for ``app.engine.simulate_batch`` (tests).
+    second_order : bool
+        Also estimate S2 (2N (k + 1) + 1 simulations instead of N (k + 2) + 1).
 
     Raises
     ------
@@ -415,7 +431,8 @@ def run_sobol(
     cols = select_parameters(all_specs, parameters)
     specs = tuple(all_specs[c] for c in cols)
     k_all, k = len(all_specs), len(specs)
-    n = check_power_of_two(n, "n", budget, k + 2)
+    per_base = 2 * k + 2 if second_order else k + 2
+    n = check_power_of_two(n, "n", budget, per_base)
     alts = resolve_altitudes(case, altitudes_m)
     if simulate is None:
         import app.engine as engine
@@ -457,15 +474,16 @@ def run_sobol(
         seed,
         out_names,
         # About 20 progress updates, yet rows enough per call to keep the numba threads busy.
-        chunk=chunk if chunk is not None else max(256, math.ceil(n * (k + 2) / 20)),
+        chunk=chunk if chunk is not None else max(256, math.ceil(n * per_base / 20)),
         threshold=threshold,
         cumulative_share=cumulative_share,
         progress=progress,
+        second_order=second_order,
     )
     return SobolResult(
         names=tuple(s.name for s in specs),
         n_base=n,
-        n_simulations=n * (k + 2) + 1,
+        n_simulations=n * per_base + 1,
         n_failed=n_failed,
         altitudes_m=alts,
         indices=indices,

@@ -50,6 +50,17 @@ def test_ishigami_indices_within_002_at_n2048() -> None:
     assert res.ST[2] > 0.2
 
 
+def test_ishigami_second_order_finds_the_x0_x2_interaction() -> None:
+    s1, st = ishigami_indices()
+    res = sobol_analysis(ishigami, ISHIGAMI_SPECS, 2048, seed=0, second_order=True)["y0"]
+    assert res.S2 is not None
+    # The only interaction is x0 * x2^4: S13 = ST1 - S1 = V13 / V, S12 = S23 = 0.
+    assert res.S2[0, 2] == pytest.approx(st[0] - s1[0], abs=0.02)
+    assert abs(res.S2[0, 1]) < 0.02 and abs(res.S2[1, 2]) < 0.02
+    np.testing.assert_allclose(res.ST, st, atol=0.02)
+    assert len(res.to_json()["S2"]) == 3
+
+
 def test_same_seed_same_indices() -> None:
     a = sobol_analysis(ishigami, ISHIGAMI_SPECS, 256, seed=3)["y0"]
     b = sobol_analysis(ishigami, ISHIGAMI_SPECS, 256, seed=3)["y0"]
