@@ -171,6 +171,7 @@ def sensitivity(
     n: Annotated[int | None, typer.Option("-n", help="Sobol' base count N, power of two (default 1024).")] = None,
     seed: SeedOpt = None,
     altitude: AltOpt = None,
+    second_order: Annotated[bool, typer.Option(help="Also estimate S2 (2N (k + 1) runs).")] = False,
 ) -> None:
     """Sobol' S1/ST of the landing distance and displacements -> sobol.json, sobol.png, sobol_map.png."""
     from app.engine.plots_uncertainty import plot_sobol_bars, plot_sobol_map
@@ -188,6 +189,7 @@ def sensitivity(
                 update,
                 parameters=job.parameters,
                 budget=job.budget,
+                second_order=second_order,
             )
     except CaseError as exc:
         raise _fail(console, exc) from None
