@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import folium
-from branca.element import MacroElement
+from branca.element import Figure, MacroElement
 from jinja2 import Template
 
 WEB_DIR = Path(__file__).resolve().parent.parent / "web"
@@ -190,6 +190,7 @@ def build_map_html(
     fmap.default_css = []
     leaflet_js, leaflet_css, grid_js = _leaflet_assets()
     root = fmap.get_root()
+    assert isinstance(root, Figure)  # a folium Map's root is always its Figure
     root.header.add_child(folium.Element(f"<title>{html.escape(title)}</title>"), name="title")
     root.header.add_child(folium.Element(f"<style>{leaflet_css}</style>"), name="leaflet_css", index=0)
     root.header.add_child(folium.Element(f"<script>{leaflet_js}</script>"), name="leaflet_js", index=0)

@@ -9,16 +9,16 @@ from __future__ import annotations
 import os
 import re
 from html import escape
-from pathlib import Path
+from pathlib import Path as FsPath
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends, HTTPException, Query
+from fastapi import APIRouter, Depends, HTTPException, Path, Query
 from fastapi.responses import FileResponse, HTMLResponse
 
 from app.api.deps import ReaderDep, SettingsDep, StoreDep
 from app.mapexport import DEFAULT_ATTRIBUTION, build_map_html
 
-WEB_DIR = Path(__file__).resolve().parents[2] / "web"
+WEB_DIR = FsPath(__file__).resolve().parents[2] / "web"
 DEFAULT_TILE_URL = "https://tile.openstreetmap.org/{z}/{x}/{y}.png"
 TILE_URL_ENV = "TUBES_TILE_URL"
 
@@ -67,7 +67,6 @@ def web_config(tile_url: TileUrl) -> dict[str, Any]:
     return {
         "tile_url": tile_url,
         "tile_attribution": DEFAULT_ATTRIBUTION if tile_url else "",
-        "api_base": "/api/v1",
     }
 
 
@@ -87,7 +86,7 @@ def _message_page(status_code: int, title: str, message: str) -> HTMLResponse:
     responses={404: {"description": "no such job"}, 409: {"description": "job has no result yet or failed"}},
 )
 def job_map_html(
-    job_id: str,
+    job_id: Annotated[str, Path(min_length=1, max_length=64, description="The job id returned by POST /jobs.")],
     store: StoreDep,
     _: ReaderDep,
     tile_url: TileUrl,
