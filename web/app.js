@@ -488,6 +488,11 @@
     }
     state.spec = res.data;
     fillForm(state.spec);
+    // Before any result is shown, look at where the case starts rather than at a fixed place.
+    var dep = state.spec.deployment || {};
+    if (!state.result && num(dep.latitude_deg) !== null && num(dep.longitude_deg) !== null) {
+      map.setView([dep.latitude_deg, dep.longitude_deg], 10);
+    }
     return true;
   }
 
