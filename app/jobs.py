@@ -304,9 +304,32 @@ class JobService:
             redispatch_after_s=self.settings.redispatch_queued_after_s,
         )
         sent = [job_id for job_id in (*requeued, *lost) if self.dispatch(job_id)]
-        if sent:
-            log.info("sweeper re-sent %d job(s): %s", len(sent), sent)
+        parts = self.store.sweep_parts(
+            stale_after_s=self.settings.heartbeat_timeout_s,
+            max_attempts=self.settings.max_attempts,
+            redispatch_after_s=self.settings.redispatch_queued_after_s,
+        )
+        for job_id, idx, task_id in parts:
+            self._resend_part(job_id, idx, task_id)
+        if sent or parts:
+            log.info("sweeper re-sent jobs %s and parts %s", sent, [(j, i) for j, i, _ in parts])
         return sent
+
+    def _resend_part(self, job_id: str, idx: int, task_id: str | None) -> None:
+        # Same task id as the chord member it replaces: a result backend that polls the chord
+        # (the embedded one) then sees it complete. `standalone` makes the part start the assembly
+        # itself when it is the last, for brokers whose chord counter never hears of it (Redis).
+        try:
+            self.celery.send_task(
+                TASK_TUBE_PART,
+                args=[job_id, idx, True],
+                task_id=task_id or str(uuid.uuid4()),
+                queue=self.settings.queue,
+                retry=True,
+                retry_policy={"max_retries": 2, "interval_start": 0, "interval_step": 0.5, "interval_max": 1},
+            )
+        except Exception as exc:  # left pending: the next sweep re-sends it after redispatch_queued_after_s
+            log.warning("could not re-send part %d of job %s: %s", idx, job_id, exc)
 
     def broker_ping(self, timeout_s: float = 2.0) -> None:
         """Raise if the broker cannot be reached."""

@@ -33,6 +33,16 @@ def worker_command(settings: Settings) -> list[str]:
     ]  # fmt: skip
 
 
+def _die_with_parent() -> None:
+    # uvicorn re-raises SIGTERM after its shutdown, so the server can end without running `finally`;
+    # on Linux the kernel then sends the worker SIGTERM (a warm shutdown) instead of orphaning it.
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        pr_set_pdeathsig = 1
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(pr_set_pdeathsig, signal.SIGTERM)
+
+
 class EmbeddedWorker:
     """A Celery worker subprocess that is restarted if it dies, and stopped with the server."""
 
@@ -48,7 +58,11 @@ class EmbeddedWorker:
         out = self.log_path.open("ab") if self.log_path else None
         try:
             return subprocess.Popen(
-                worker_command(self.settings), env=env, stdout=out, stderr=subprocess.STDOUT if out else None
+                worker_command(self.settings),
+                env=env,
+                stdout=out,
+                stderr=subprocess.STDOUT if out else None,
+                preexec_fn=_die_with_parent,
             )
         finally:
             if out is not None:

@@ -113,6 +113,7 @@ class JobPartRow(Base):
     status: Mapped[str] = mapped_column(String(16), default="pending")  # pending | running | done
     attempts: Mapped[int] = mapped_column(Integer, default=0)
     task_id: Mapped[str | None] = mapped_column(String(64))
+    worker: Mapped[str | None] = mapped_column(String(200))
     progress: Mapped[float] = mapped_column(Float, default=0.0)
     payload: Mapped[list[Any] | dict[str, Any] | None] = mapped_column(JSON)
     result: Mapped[list[Any] | dict[str, Any] | None] = mapped_column(JSON, deferred=True)
@@ -536,7 +537,7 @@ class JobStore:
                     .values(task_id=task_id, status="pending", dispatched_at=now, updated_at=now)
                 )
 
-    def claim_part(self, job_id: str, idx: int, *, stale_after_s: float) -> Any | None:
+    def claim_part(self, job_id: str, idx: int, *, stale_after_s: float, worker: str | None = None) -> Any | None:
         """Take a pending part (or a running one whose worker died); returns its payload, or None."""
         now = utcnow()
         stale_before = now - timedelta(seconds=stale_after_s)
@@ -549,7 +550,9 @@ class JobStore:
                     (JobPartRow.status == "pending")
                     | ((JobPartRow.status == "running") & (JobPartRow.heartbeat_at < stale_before)),
                 )
-                .values(status="running", attempts=JobPartRow.attempts + 1, heartbeat_at=now, updated_at=now)
+                .values(
+                    status="running", attempts=JobPartRow.attempts + 1, worker=worker, heartbeat_at=now, updated_at=now
+                )
             )
             if not res.rowcount:  # type: ignore[attr-defined]
                 return None
@@ -565,6 +568,12 @@ class JobStore:
                 )
             ).all()
         return {int(idx): result for idx, result in rows}
+
+    def part_workers(self, job_id: str) -> dict[int, str | None]:
+        """Which worker (host and pid) last ran each part: shows how a job spread over the pool."""
+        with self._session() as session:
+            rows = session.execute(select(JobPartRow.idx, JobPartRow.worker).where(JobPartRow.job_id == job_id)).all()
+        return {int(idx): worker for idx, worker in rows}
 
     def part_count(self, job_id: str) -> int:
         with self._session() as session:

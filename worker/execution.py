@@ -100,7 +100,9 @@ def _start_tube(ctx: WorkerContext, app: Celery, job: JobRecord, case: Any, cfg:
     return f"fanned out {len(header)} parts"
 
 
-def execute_part(ctx: WorkerContext, app: Celery, job_id: str, idx: int, standalone: bool) -> int | str:
+def execute_part(
+    ctx: WorkerContext, app: Celery, job_id: str, idx: int, standalone: bool, worker: str = "worker"
+) -> int | str:
     """Solve one group of tube subproblems; a re-sent (standalone) part triggers the assembly itself."""
     from app.engine import load_case
     from app.engine.reach import Subproblem, solve_subproblems
@@ -108,7 +110,7 @@ def execute_part(ctx: WorkerContext, app: Celery, job_id: str, idx: int, standal
     store, settings = ctx.store, ctx.settings
     if store.status(job_id) != "running":
         return "skipped"
-    payload = store.claim_part(job_id, idx, stale_after_s=settings.heartbeat_timeout_s)
+    payload = store.claim_part(job_id, idx, stale_after_s=settings.heartbeat_timeout_s, worker=worker)
     if payload is None:
         return "skipped"  # done already, or being solved by a live worker
     try:

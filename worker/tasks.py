@@ -6,6 +6,7 @@ Tasks are thin: they hand the job id to :mod:`worker.execution` with this proces
 
 from __future__ import annotations
 
+import os
 from typing import Any
 
 from celery import Task, shared_task
@@ -32,7 +33,8 @@ def run_job(self: Task, job_id: str) -> str:
 @shared_task(name=TASK_TUBE_PART, bind=True)
 def tube_part(self: Task, job_id: str, idx: int, standalone: bool = False) -> int | str:
     """Solve one group of a tube job's MOEA/D subproblems."""
-    return execution.execute_part(context(), self.app, job_id, idx, standalone)
+    worker = f"{self.request.hostname or 'worker'}:{os.getpid()}"
+    return execution.execute_part(context(), self.app, job_id, idx, standalone, worker)
 
 
 @shared_task(name=TASK_TUBE_ASSEMBLE, bind=True)
