@@ -9,9 +9,10 @@ again (``app.engine.load_case``) for rules that need the whole case; the API map
 
 from __future__ import annotations
 
+import itertools
 from typing import Annotated, Literal, Self
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 UncertainName = Literal[
     "wind_direction_deg",
@@ -145,12 +146,17 @@ class WindSpec(SpecModel):
         min_length=1, max_length=500, description="Direction the wind blows FROM, deg clockwise from north."
     )
 
+    @field_validator("altitudes_m")
+    @classmethod
+    def _increasing(cls, value: list[float]) -> list[float]:
+        if any(b <= a for a, b in itertools.pairwise(value)):
+            raise ValueError("altitudes_m must be strictly increasing")
+        return value
+
     @model_validator(mode="after")
-    def _consistent(self) -> Self:
+    def _equal_lengths(self) -> Self:
         if not len(self.altitudes_m) == len(self.speed_mps) == len(self.direction_from_deg):
             raise ValueError("altitudes_m, speed_mps and direction_from_deg must have equal lengths")
-        if any(b <= a for a, b in zip(self.altitudes_m, self.altitudes_m[1:], strict=False)):
-            raise ValueError("altitudes_m must be strictly increasing")
         return self
 
 
@@ -199,11 +205,12 @@ class JobSettings(SpecModel):
         default=None, min_length=1, max_length=10, description="Uncertain parameters to vary (default all)."
     )
 
-    @model_validator(mode="after")
-    def _unique_parameters(self) -> Self:
-        if self.parameters is not None and len(set(self.parameters)) != len(self.parameters):
+    @field_validator("parameters")
+    @classmethod
+    def _unique_parameters(cls, value: list[str] | None) -> list[str] | None:
+        if value is not None and len(set(value)) != len(value):
             raise ValueError("parameters must not repeat a name")
-        return self
+        return value
 
 
 class CaseSpec(SpecModel):

@@ -1,0 +1,60 @@
+"""Settings come from the environment, by a function; importing the modules reads nothing."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from app.config import ensure_api_keys, get_settings
+
+
+def test_environment_names(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.setenv("DATABASE_URL", "postgresql+psycopg://u@h/db")
+    monkeypatch.setenv("REDIS_URL", "redis://h:6379/2")
+    monkeypatch.setenv("TUBES_API_KEYS", " one, two ,,three")
+    monkeypatch.setenv("TUBES_CORS_ORIGINS", "https://a.org,https://b.org")
+    monkeypatch.setenv("TUBES_MAX_BUDGET", "1234")
+    monkeypatch.setenv("TUBES_READ_REQUIRES_KEY", "true")
+    s = get_settings()
+    assert s.store_url == "postgresql+psycopg://u@h/db"
+    assert s.broker_url == s.result_backend == "redis://h:6379/2"
+    assert s.api_keys == ["one", "two", "three"]
+    assert s.cors_origins == ["https://a.org", "https://b.org"]
+    assert s.max_budget == 1234 and s.read_requires_key
+    assert not s.embedded and not s.run_embedded_worker
+
+
+def test_defaults_need_no_server(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    for name in ("DATABASE_URL", "REDIS_URL", "TUBES_API_KEYS"):
+        monkeypatch.delenv(name, raising=False)
+    monkeypatch.chdir(tmp_path)
+    s = get_settings()
+    assert s.embedded and s.run_embedded_worker
+    assert s.store_url == f"sqlite:///{tmp_path / 'var' / 'tubes.sqlite'}"
+    assert s.broker_url.startswith("sqlite:///") and s.result_backend.startswith("db+sqlite:///")
+    keyed, key = ensure_api_keys(s)
+    assert key is not None and keyed.api_keys == [key]
+    assert ensure_api_keys(keyed) == (keyed, None)
+
+
+def test_bad_settings_are_refused(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("TUBES_MAX_BUDGET", "0")
+    with pytest.raises(ValueError, match="max_budget"):
+        get_settings()
+
+
+def test_importing_the_service_reads_no_settings(tmp_path: Path) -> None:
+    # A broken environment only fails when settings are built, never at import.
+    code = "import app.config, app.store, app.jobs, app.server, app.api.main, worker.celery_app, worker.tasks"
+    res = subprocess.run(
+        [sys.executable, "-c", code],
+        env={"TUBES_MAX_BUDGET": "not-a-number", "PATH": "/usr/bin:/bin"},
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+    )
+    assert res.returncode == 0, res.stderr
+    assert not (tmp_path / "var").exists()
