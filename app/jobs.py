@@ -264,6 +264,9 @@ class JobService:
                 args=[job_id],
                 task_id=task_id,
                 queue=self.settings.queue,
+                # The store holds the outcome; without this Celery subscribes to the result backend
+                # and, with Redis down, retries that for 20 s before the publish even starts.
+                ignore_result=True,
                 retry=True,
                 retry_policy={"max_retries": 2, "interval_start": 0, "interval_step": 0.5, "interval_max": 1},
             )

@@ -7,6 +7,7 @@ here; workers started anywhere with the same REDIS_URL and DATABASE_URL share th
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import signal
@@ -19,6 +20,8 @@ from pathlib import Path
 from app.config import Settings, ensure_api_keys, get_settings
 
 log = logging.getLogger(__name__)
+
+WORKER_NICENESS = 10
 
 
 def worker_command(settings: Settings) -> list[str]:
@@ -33,14 +36,27 @@ def worker_command(settings: Settings) -> list[str]:
     ]  # fmt: skip
 
 
-def _die_with_parent() -> None:
-    # uvicorn re-raises SIGTERM after its shutdown, so the server can end without running `finally`;
-    # on Linux the kernel then sends the worker SIGTERM (a warm shutdown) instead of orphaning it.
+def set_parent_death_signal(sig: int) -> None:
+    """Ask Linux to send ``sig`` to this process when its parent dies (no-op elsewhere).
+
+    uvicorn re-raises SIGTERM after its shutdown, so the server can end without running ``finally``;
+    without this an embedded worker (and a worker's pool processes) would live on as orphans,
+    still computing a job nobody will collect.
+    """
     if sys.platform.startswith("linux"):
         import ctypes
 
         pr_set_pdeathsig = 1
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(pr_set_pdeathsig, signal.SIGTERM)
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(pr_set_pdeathsig, int(sig))
+
+
+def _worker_preexec() -> None:
+    # SIGKILL, not SIGTERM: a warm shutdown would wait for a task that may run for hours. The
+    # job's heartbeat stops and the next `tubes serve` re-queues it.
+    set_parent_death_signal(signal.SIGKILL)
+    # The embedded worker shares the machine with the API: batch numerics yield to requests, so
+    # that status polls stay fast while a tube is computing (the pool inherits the niceness).
+    os.nice(WORKER_NICENESS)
 
 
 class EmbeddedWorker:
@@ -62,7 +78,8 @@ class EmbeddedWorker:
                 env=env,
                 stdout=out,
                 stderr=subprocess.STDOUT if out else None,
-                preexec_fn=_die_with_parent,
+                preexec_fn=_worker_preexec,
+                start_new_session=True,  # its own process group, so that stop() can end the pool too
             )
         finally:
             if out is not None:
@@ -81,16 +98,18 @@ class EmbeddedWorker:
                 time.sleep(1.0)
                 self._proc = self._spawn()
 
-    def stop(self, timeout_s: float = 20.0) -> None:
+    def stop(self, timeout_s: float = 10.0) -> None:
+        """Warm shutdown, then the whole process group: a long task must not hold the server's exit."""
         self._stop.set()
         proc = self._proc
         if proc is None or proc.poll() is not None:
             return
-        proc.send_signal(signal.SIGTERM)  # warm shutdown: running tasks finish or are re-queued
+        proc.send_signal(signal.SIGTERM)
         try:
             proc.wait(timeout=timeout_s)
         except subprocess.TimeoutExpired:
-            proc.kill()
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
 
 

@@ -26,6 +26,7 @@ from sqlalchemy import (
     Text,
     TypeDecorator,
     UniqueConstraint,
+    bindparam,
     case,
     create_engine,
     event,
@@ -208,6 +209,7 @@ class JobStore:
         self.url = url
         self.engine = make_engine(url)
         self._sessions = sessionmaker(self.engine, expire_on_commit=False)
+        self._light_by_id = select(*_LIGHT_COLUMNS).where(JobRow.id == bindparam("job_id"))
 
     # -- plumbing ---------------------------------------------------------------------------------
     @contextmanager
@@ -288,14 +290,16 @@ class JobStore:
 
     def get_job(self, job_id: str, *, full: bool = True) -> JobRecord | None:
         """The job, with spec, result and summary when ``full`` (the default), else without them."""
-        with self._session() as session:
-            row = session.execute(select(*_LIGHT_COLUMNS).where(JobRow.id == job_id)).first()
+        # A plain connection, not an ORM session: this is what every status poll runs, and the
+        # session's bookkeeping cost more than the indexed SELECT itself.
+        with self.engine.connect() as conn:
+            row = conn.execute(self._light_by_id, {"job_id": job_id}).first()
             if row is None:
                 return None
             record = _record_from_light(row)
             if not full:
                 return record
-            spec, result, summary = session.execute(
+            spec, result, summary = conn.execute(
                 select(JobRow.spec, JobRow.result, JobRow.summary).where(JobRow.id == job_id)
             ).one()
         return JobRecord(**{**record.__dict__, "spec": spec, "result": result, "summary": summary})

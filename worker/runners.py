@@ -6,11 +6,13 @@ from a notebook) without a broker.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 Progress = Callable[[float, str], None]
+MAX_MC_CHUNK = 2000
 
 
 @dataclass(frozen=True)
@@ -56,14 +58,18 @@ def run_montecarlo(case: Any, job: dict[str, Any], progress: Progress) -> Outcom
     """Target-shooting Monte Carlo: clouds, hulls and landing statistics per altitude."""
     from app.engine.montecarlo import run_montecarlo as engine_montecarlo
 
+    n = int(job["n"])
     result = engine_montecarlo(
         case,
-        int(job["n"]),
+        n,
         job.get("altitudes_m"),
         int(job.get("seed", 0)),
         progress,
         parameters=job.get("parameters"),
         budget=job.get("budget"),
+        # Batches of at most 2000 runs: progress (and a cancel) is noticed every few seconds even
+        # for a very large n, while each batch still keeps the numba threads busy.
+        chunk=max(256, min(math.ceil(n / 20), MAX_MC_CHUNK)),
     )
     summary = result.to_json(include_points=False)
     return Outcome(result.to_geojson(case), summary, int(summary.get("n_simulations", result.n + 1)))

@@ -7,12 +7,14 @@ Tasks are thin: they hand the job id to :mod:`worker.execution` with this proces
 from __future__ import annotations
 
 import os
+import signal
 from typing import Any
 
 from celery import Task, shared_task
 from celery.signals import worker_process_init
 
 from app.jobs import TASK_RUN_JOB, TASK_TUBE_ASSEMBLE, TASK_TUBE_PART
+from app.server import set_parent_death_signal
 from worker import execution
 from worker.context import context, reset_context
 
@@ -21,6 +23,9 @@ from worker.context import context, reset_context
 def _fresh_process(**_: Any) -> None:
     from celery import current_app
 
+    # A pool process must not outlive its worker: an orphan would go on computing a job whose
+    # heartbeat the sweeper is about to declare dead (and hand to another worker).
+    set_parent_death_signal(signal.SIGKILL)
     reset_context(current_app.conf.worker_concurrency)
 
 

@@ -24,16 +24,20 @@ bearer_scheme = HTTPBearer(
 )
 
 
-def get_settings(request: Request) -> Settings:
+# The dependencies are `async def` although they only read attributes: a plain `def` would be run
+# in the thread pool, and the hop costs more than anything they do (it dominated GET /jobs/{id}).
+
+
+async def get_settings(request: Request) -> Settings:
     return request.app.state.settings  # type: ignore[no-any-return]
 
 
-def get_store(request: Request) -> JobStore:
+async def get_store(request: Request) -> JobStore:
     """The job store of this app (used by the map router too)."""
     return request.app.state.store  # type: ignore[no-any-return]
 
 
-def get_service(request: Request) -> JobService:
+async def get_service(request: Request) -> JobService:
     return request.app.state.service  # type: ignore[no-any-return]
 
 
@@ -61,19 +65,21 @@ def _check_key(request: Request, credentials: HTTPAuthorizationCredentials | Non
     return key_fingerprint(credentials.credentials)
 
 
-def require_writer(
+async def require_writer(
     request: Request, credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer_scheme)]
 ) -> str:
     """A valid API key; returns its fingerprint (the job owner)."""
     return _check_key(request, credentials)
 
 
-def require_reader(
-    request: Request, credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer_scheme)]
-) -> str | None:
+async def require_reader(request: Request) -> str | None:
     """Reads are open unless TUBES_READ_REQUIRES_KEY is set."""
+    # The header is parsed here rather than through the HTTPBearer sub-dependency: this guards
+    # the status poll, and every dependency level costs FastAPI measurable time per request.
     if not request.app.state.settings.read_requires_key:
         return None
+    scheme, _, token = request.headers.get("authorization", "").partition(" ")
+    credentials = HTTPAuthorizationCredentials(scheme=scheme, credentials=token.strip()) if token else None
     return _check_key(request, credentials)
 
 

@@ -6,6 +6,7 @@ Everything the app needs (store, Celery client, sweeper) is built here, per app,
 
 from __future__ import annotations
 
+import gc
 import hashlib
 import importlib
 import logging
@@ -71,6 +72,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def lifespan(_: FastAPI) -> AsyncIterator[None]:
         await run_in_threadpool(store.create_schema)
         await run_in_threadpool(_warm_engine)
+        # numpy, scipy and numba leave a large heap of long-lived objects; freezing them keeps
+        # every later full collection from walking it (those pauses were the p99 of status polls).
+        gc.collect()
+        gc.freeze()
         sweeper.start()
         try:
             yield

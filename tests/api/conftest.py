@@ -12,14 +12,11 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from api_support import API_KEY, PG_URL
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
 
 from app.config import Settings, get_settings
-
-API_KEY = "api-test-key"
-AUTH = {"Authorization": f"Bearer {API_KEY}"}
-PG_URL = "postgresql+psycopg://postgres@127.0.0.1:5432/test"
 
 
 @pytest.fixture(scope="session")

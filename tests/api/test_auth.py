@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from conftest import API_KEY, AUTH
+from api_support import API_KEY, AUTH
 from fastapi.testclient import TestClient
 
 

@@ -6,7 +6,7 @@ import subprocess
 import sys
 from typing import Any
 
-from conftest import AUTH
+from api_support import AUTH
 from fastapi.testclient import TestClient
 
 from app.schemas.case import CaseSpec

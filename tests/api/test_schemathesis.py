@@ -10,7 +10,7 @@ from typing import Any
 
 import pytest
 import schemathesis
-from conftest import AUTH
+from api_support import AUTH
 from hypothesis import HealthCheck, given, settings
 from schemathesis import GenerationMode
 from schemathesis.checks import not_a_server_error
@@ -38,9 +38,9 @@ def test_every_service_operation_is_covered(api_schema: Any) -> None:
     assert set(OPERATIONS) <= found
 
 
-# Negative generation needs something to break: the health probe takes no input at all.
+# Negative generation needs something to break: the health probe and the case take no input.
 RUNS = [(m, p, GenerationMode.POSITIVE) for m, p in OPERATIONS] + [
-    (m, p, GenerationMode.NEGATIVE) for m, p in OPERATIONS if p != "/api/v1/health"
+    (m, p, GenerationMode.NEGATIVE) for m, p in OPERATIONS if p not in ("/api/v1/health", "/api/v1/cases/ce5")
 ]
 
 

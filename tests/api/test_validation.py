@@ -6,7 +6,7 @@ import copy
 from typing import Any
 
 import pytest
-from conftest import AUTH
+from api_support import AUTH
 from fastapi.testclient import TestClient
 
 

@@ -82,8 +82,11 @@ def list_jobs(
 
 
 @router.get("/{job_id}", responses=_404)
-def get_job(job_id: JobId, store: StoreDep, _: ReaderDep) -> JobPublic:
+async def get_job(job_id: JobId, store: StoreDep, _: ReaderDep) -> JobPublic:
     """Status, stage, progress (0..1), attempts, simulations used, timings and error of one job."""
+    # The hot path of every polling client. `async def` with the read done inline: one indexed
+    # primary-key SELECT of small columns takes less time than the two thread-pool hops a sync
+    # route costs (endpoint and response validation), and those hops dominated its latency.
     record = store.get_job(job_id, full=False)
     if record is None:
         raise HTTPException(404, f"no job with id {job_id}")
