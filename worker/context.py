@@ -43,6 +43,6 @@ def reset_context(concurrency: int | None = None) -> None:
 
             # Each pool process already runs on a core; numba threads per process beyond the share
             # would only oversubscribe them.
-            numba.set_num_threads(max(1, min(numba.config.NUMBA_NUM_THREADS, (os.cpu_count() or 1) // concurrency)))
+            numba.set_num_threads(max(1, min(numba.config.NUMBA_NUM_THREADS, (os.cpu_count() or 1) // concurrency)))  # type: ignore[attr-defined]
         except Exception:  # numba missing or its threading layer refusing: run as is
             pass

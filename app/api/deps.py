@@ -29,16 +29,16 @@ bearer_scheme = HTTPBearer(
 
 
 async def get_settings(request: Request) -> Settings:
-    return request.app.state.settings  # type: ignore[no-any-return]
+    return request.app.state.settings
 
 
 async def get_store(request: Request) -> JobStore:
     """The job store of this app (used by the map router too)."""
-    return request.app.state.store  # type: ignore[no-any-return]
+    return request.app.state.store
 
 
 async def get_service(request: Request) -> JobService:
-    return request.app.state.service  # type: ignore[no-any-return]
+    return request.app.state.service
 
 
 def key_fingerprint(key: str) -> str:

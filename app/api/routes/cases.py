@@ -25,4 +25,4 @@ async def get_ce5(request: Request, _: ReaderDep) -> dict[str, Any]:
     cache: dict[str, Any] = request.app.state.case_cache
     if "ce5" not in cache:
         cache["ce5"] = await run_in_threadpool(builtin_case, "ce5")
-    return cache["ce5"]  # type: ignore[no-any-return]
+    return cache["ce5"]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Header, HTTPException, Path, Query, Response
 from fastapi.responses import JSONResponse, PlainTextResponse
@@ -22,8 +22,8 @@ MEDIA_TYPES = {
     ResultFormat.kml: "application/vnd.google-earth.kml+xml",
     ResultFormat.csv: "text/csv",
 }
-_401 = {401: {"model": Message, "description": "missing or invalid API key"}}
-_404 = {404: {"model": Message, "description": "no such job"}}
+_401: dict[int | str, dict[str, Any]] = {401: {"model": Message, "description": "missing or invalid API key"}}
+_404: dict[int | str, dict[str, Any]] = {404: {"model": Message, "description": "no such job"}}
 
 
 @router.post(
