@@ -1,7 +1,7 @@
 """Jobs end to end over HTTP: real uvicorn, real Redis, real Celery worker processes, SQLite and PostgreSQL.
 
-Budgets are small (a simulate job, Monte Carlo with tens of runs, a tube of 8 tiny subproblems) so
-that the whole module runs in about two minutes on two cores.
+Budgets are small (a simulate job, Monte Carlo with tens to hundreds of runs, tubes of 8 small
+subproblems) so that the whole module runs in about two minutes on two cores.
 """
 
 from __future__ import annotations
@@ -218,7 +218,6 @@ def test_tubes_serve_with_no_settings_runs_jobs(tmp_path: Path, ce5: dict[str, A
     assert not any(Path(f"/proc/{pid}").exists() for pid in workers), "the embedded worker outlived the server"
 
 
-@pytest.mark.slow
 def test_tube_survives_a_worker_killed_during_fan_out(make_stack: Any, redis_url: str, ce5: dict[str, Any]) -> None:
     stack: Stack = make_stack(None, redis_url)
     doomed = stack.start_worker(concurrency=1, label="doomed")
@@ -232,4 +231,14 @@ def test_tube_survives_a_worker_killed_during_fan_out(make_stack: Any, redis_url
         stack.start_worker(concurrency=1, label="rescuer")
         done = wait_job(client, job_id, timeout_s=400)
         assert done.job["status"] == "succeeded", (done.job, stack.logs())
+        assert done.job["attempts"] == 1  # the job itself never lost its run: only one part did
         check_feature_collection(client.get(f"/api/v1/jobs/{job_id}/result").json(), *origin(ce5))
+    from sqlalchemy import select
+
+    from app.store import JobPartRow, JobStore
+
+    store = JobStore(stack.store_url)
+    with store.engine.connect() as conn:
+        attempts = conn.execute(select(JobPartRow.attempts).where(JobPartRow.job_id == job_id)).scalars().all()
+    store.dispose()
+    assert len(attempts) == 8 and max(attempts) == 2, f"no part was re-run after the kill: {attempts}"
