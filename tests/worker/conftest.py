@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import uuid
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -12,7 +13,7 @@ from service_stack import PG_URL, REDIS_URL, Stack
 
 
 @pytest.fixture(scope="session")
-def redis_url() -> str:
+def redis_url() -> Iterator[str]:
     import redis
 
     client = redis.Redis.from_url(REDIS_URL, socket_connect_timeout=2)
@@ -20,9 +21,12 @@ def redis_url() -> str:
         client.ping()
     except redis.RedisError as exc:
         pytest.skip(f"no Redis at {REDIS_URL}: {exc}")
-    finally:
-        client.close()
-    return REDIS_URL
+    yield REDIS_URL
+    if "TUBES_TEST_REDIS_URL" not in os.environ:
+        # Database 15 is this suite's own: drop what killed workers left unacknowledged, chord
+        # counters and results, so that nothing is redelivered into a later run.
+        client.flushdb()
+    client.close()
 
 
 @pytest.fixture(scope="session")
