@@ -62,6 +62,10 @@ class Settings(BaseSettings):
     )
     worker_concurrency: int | None = Field(default=None, ge=1)
     tube_part_size: int = Field(default=1, ge=1, le=64, description="Tube subproblems per Celery task.")
+    tile_url: str = Field(
+        default="https://tile.openstreetmap.org/{z}/{x}/{y}.png",
+        description="Basemap tile URL template of the map page; empty = no basemap (grid and scale bar only).",
+    )
 
     @field_validator("api_keys", "cors_origins", mode="before")
     @classmethod

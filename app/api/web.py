@@ -6,7 +6,6 @@ standalone map is built by `app.mapexport.build_map_html`.
 
 from __future__ import annotations
 
-import os
 import re
 from html import escape
 from pathlib import Path as FsPath
@@ -19,27 +18,13 @@ from app.api.deps import ReaderDep, SettingsDep, StoreDep
 from app.mapexport import DEFAULT_ATTRIBUTION, build_map_html
 
 WEB_DIR = FsPath(__file__).resolve().parents[2] / "web"
-DEFAULT_TILE_URL = "https://tile.openstreetmap.org/{z}/{x}/{y}.png"
-TILE_URL_ENV = "TUBES_TILE_URL"
 
 router = APIRouter()
 
 
-def tile_url_from(settings: object | None) -> str:
-    """Basemap tile URL template; "" means no basemap (plain background, grid and scale bar only).
-
-    Taken from the settings' ``tile_url`` when the Settings class has that field, else from the
-    TUBES_TILE_URL variable directly, so the map works whatever the Settings class looks like.
-    """
-    value = getattr(settings, "tile_url", None)
-    if value is None:
-        value = os.environ.get(TILE_URL_ENV, DEFAULT_TILE_URL)
-    return str(value).strip()
-
-
 def get_tile_url(settings: SettingsDep) -> str:
-    """The tile URL of this app's settings."""
-    return tile_url_from(settings)
+    """Basemap tile URL template of this app's settings; "" means no basemap."""
+    return settings.tile_url.strip()
 
 
 TileUrl = Annotated[str, Depends(get_tile_url)]

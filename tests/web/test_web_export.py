@@ -11,7 +11,6 @@ import pytest
 from web_support import LiveServer, SeededJobs, screenshot
 from web_synthetic import synthetic_tube
 
-from app.api.web import DEFAULT_TILE_URL, TILE_URL_ENV, tile_url_from
 from app.mapexport import altitude_colour, build_map_html
 
 pytestmark = pytest.mark.timeout(120)
@@ -115,14 +114,12 @@ def test_page_and_assets_are_served_and_nothing_else(live_server: LiveServer) ->
 def test_tile_url_setting(monkeypatch: pytest.MonkeyPatch) -> None:
     from app.config import get_settings
 
-    monkeypatch.delenv(TILE_URL_ENV, raising=False)
-    assert tile_url_from(get_settings()) == DEFAULT_TILE_URL
-    monkeypatch.setenv(TILE_URL_ENV, "")
-    assert tile_url_from(get_settings()) == ""
-    monkeypatch.setenv(TILE_URL_ENV, "http://tiles.example/{z}/{x}/{y}.png")
-    assert tile_url_from(get_settings()) == "http://tiles.example/{z}/{x}/{y}.png"
-
-
+    monkeypatch.delenv("TUBES_TILE_URL", raising=False)
+    assert get_settings().tile_url.startswith("https://tile.openstreetmap.org/")
+    monkeypatch.setenv("TUBES_TILE_URL", "")
+    assert get_settings().tile_url == ""
+    monkeypatch.setenv("TUBES_TILE_URL", "http://tiles.example/{z}/{x}/{y}.png")
+    assert get_settings().tile_url == "http://tiles.example/{z}/{x}/{y}.png"
 def test_builder_without_basemap_references_nothing_outside() -> None:
     page_html = build_map_html(synthetic_tube(), None)
     assert not EXTERNAL_ASSET.search(page_html)
@@ -170,7 +167,7 @@ def test_config_endpoint_reports_the_tile_url_setting(monkeypatch: pytest.Monkey
 
     from app.api.main import create_app
 
-    monkeypatch.setenv(TILE_URL_ENV, "http://127.0.0.1:9/{z}/{x}/{y}.png")
+    monkeypatch.setenv("TUBES_TILE_URL", "http://127.0.0.1:9/{z}/{x}/{y}.png")
     monkeypatch.setenv("TUBES_API_KEYS", "k")
     monkeypatch.setenv("TUBES_DATA_DIR", str(tmp_path))
     monkeypatch.delenv("DATABASE_URL", raising=False)
