@@ -84,16 +84,18 @@ PROB_NEIGHBOR_MATING = 0.9
 #: Distribution indices of SBX and polynomial mutation (Deb's and MOEA/D's usual 20).
 SBX_ETA = 20.0
 PM_ETA = 20.0
-#: Initial populations: "random" (the paper: uniform in the box) or "corners" (the 2^d corners of
-#: the box, simulated once in the plan, placed where each weight vector's Tchebycheff value is best,
-#: the rest uniform). Corners are the default when a budget reduces the run (docs/tube.md).
-INITIAL_KINDS = ("random", "corners")
-#: Largest corner design (2^12): beyond it the corners would cost more than they save.
-MAX_CORNERS = 4096
-# Budget mode: generations per population member. Measured on CE-5 (docs/tube.md): at a fixed number
-# of evaluations per subproblem, longer runs of a smaller population reach farther than the reverse,
-# because the ring is built from the union archive, not from any single front.
-_BUDGET_GENERATIONS_PER_MEMBER = 1.0
+#: Initial populations: "random" (the paper: uniform in the box), "corners" (the 2^d corners of the
+#: box) or "edges" (the corners and the midpoints of the box's edges, 2^(d-1) (d + 2) points). Seeds
+#: are simulated once in the plan and handed to each weight vector by Tchebycheff value (docs/tube.md).
+INITIAL_KINDS = ("random", "corners", "edges")
+#: Largest seed design: beyond it the seeds would cost more than they save.
+MAX_SEEDS = 4096
+#: A reduced run seeds its populations when the design costs at most this share of the budget.
+SEED_BUDGET_SHARE = 0.05
+# Budget mode: generations per population member. Measured on CE-5 at 20,000 simulations
+# (docs/tube.md): population 30 for 14 generations gave larger 9 km rings than 21 for 21 or 14 for 31
+# (three seeds each), the seeds already standing where a random start needs generations to go.
+_BUDGET_GENERATIONS_PER_MEMBER = 0.5
 
 __all__ = [
     "PAPER_ALTITUDES_M",
@@ -249,57 +251,107 @@ def _check_parameters(case: Any, job: Mapping[str, Any]) -> tuple[str, ...]:
     return tuple(n for n in known if n in seen)
 
 
+def seed_count(initial: str, n_parameters: int) -> int:
+    """Vectors of a seed design: 0 (random), 2^d (corners) or 2^d + d 2^(d-1) (corners and edge midpoints)."""
+    d = n_parameters
+    if initial == "corners":
+        return 2**d
+    if initial == "edges":
+        return 2**d + d * 2 ** (d - 1)
+    return 0
+
+
+def seed_design(initial: str, n_parameters: int) -> FloatArray:
+    """The seed design in units of the half widths: rows in {-1, 0, 1}^d.
+
+    "corners": every vertex of the box. "edges": the vertices, then the midpoint of every edge (one
+    coordinate 0, the others +-1). For a map close to linear the image's vertices are images of box
+    vertices and its edges images of box edges, so these points lie on or near the image's boundary.
+    """
+    d = n_parameters
+    if initial == "random" or d == 0:
+        return np.zeros((0, d))
+    corners = np.array(list(itertools.product((-1.0, 1.0), repeat=d)))
+    if initial == "corners":
+        return corners
+    rows = [corners]
+    for i in range(d):
+        others = np.array(list(itertools.product((-1.0, 1.0), repeat=d - 1)), dtype=np.float64).reshape(
+            2 ** (d - 1), d - 1
+        )
+        rows.append(np.insert(others, i, 0.0, axis=1))
+    return np.vstack(rows)
+
+
+def _subproblem_cost(population: int, generations: int, n_seeds: int) -> int:
+    """Most simulations one subproblem can cause: P children per generation, plus the part of the
+    initial population that the plan's seeds do not fill (seeds are already simulated)."""
+    return population * generations + max(0, population - n_seeds)
+
+
 def _derive_run(
     budget: int | None,
     n_subproblems: int,
     overhead: int,
     population: int | None,
     generations: int | None,
+    n_seeds: int = 0,
 ) -> tuple[int, int, str]:
     """Population and generations that fit the budget, and a note saying what was reduced.
 
-    Every subproblem is costed at population * (generations + 1) simulations (initial population plus
-    one offspring per member per generation), as if the cache never hit: the budget is an upper bound
-    that a job keeps whatever the cache saves.
+    Every subproblem is costed by :func:`_subproblem_cost`, as if the cache never hit: the budget is an
+    upper bound that a job keeps whatever the cache saves.
     """
     pop0 = population if population is not None else PAPER_POPULATION
     gen0 = generations if generations is not None else PAPER_GENERATIONS
-    need = overhead + n_subproblems * pop0 * (gen0 + 1)
-    if budget is None or need <= budget:
-        return pop0, gen0, ""
-    per_sub = (budget - overhead) // n_subproblems
+
+    def fits(p: int, g: int) -> bool:
+        return budget is None or overhead + n_subproblems * _subproblem_cost(p, g, n_seeds) <= budget
+
+    def most_generations(p: int, cap: int) -> int:
+        g = 0
+        while g < cap and fits(p, g + 1):
+            g += 1
+        return g
+
+    if fits(pop0, gen0):
+        return pop0, gen0, "" if budget is None or n_seeds == 0 else f"budget {budget}: seeded initial populations"
+    assert budget is not None
     p_min = POPULATION_RANGE[0]
-    minimum = overhead + n_subproblems * p_min * 2
-    if per_sub < 2 * p_min:
+    if not fits(p_min, 1):
+        minimum = overhead + n_subproblems * _subproblem_cost(p_min, 1, n_seeds)
         raise CaseError(
             "job.budget",
             f"{budget} simulations cannot run {n_subproblems} subproblems: at least {minimum} are needed "
-            f"({overhead} for the nominal runs and the Monte Carlo check, {p_min} x 2 per subproblem)",
+            f"({overhead} for the nominal runs, seeds and the Monte Carlo check, population {p_min} for one "
+            "generation per subproblem)",
         )
     if population is not None:
-        gen = per_sub // population - 1
+        gen = most_generations(population, gen0)
         if gen < 1:
             raise CaseError(
                 "job.budget",
                 f"{budget} simulations cannot run population {population} for one generation on "
-                f"{n_subproblems} subproblems (need {overhead + n_subproblems * population * 2})",
+                f"{n_subproblems} subproblems",
             )
         return population, gen, f"budget {budget}: early stop after {gen} of {gen0} generations"
     if generations is not None:
-        pop = per_sub // (generations + 1)
-        if pop >= p_min:
+        pop = max((p for p in range(p_min, PAPER_POPULATION + 1) if fits(p, generations)), default=0)
+        if pop:
             return pop, generations, f"budget {budget}: population reduced from {PAPER_POPULATION} to {pop}"
-        gen = per_sub // p_min - 1
+        gen = most_generations(p_min, generations)
         return (
             p_min,
             gen,
             f"budget {budget}: population {p_min} and early stop after {gen} of {generations} generations",
         )
-    # Neither given: split the evaluations so that generations ~ ratio * population.
-    pop = int(math.sqrt(per_sub / _BUDGET_GENERATIONS_PER_MEMBER))
-    pop = int(np.clip(pop, p_min, PAPER_POPULATION))
-    gen = min(PAPER_GENERATIONS, per_sub // pop - 1)
-    pop = min(PAPER_POPULATION, per_sub // (gen + 1))
+    # Neither given: the largest population that still runs generations ~ ratio x members.
+    pop, gen = p_min, most_generations(p_min, PAPER_GENERATIONS)
+    for p in range(PAPER_POPULATION, p_min - 1, -1):
+        g = most_generations(p, PAPER_GENERATIONS)
+        if g >= min(PAPER_GENERATIONS, _BUDGET_GENERATIONS_PER_MEMBER * p):
+            pop, gen = p, g
+            break
     return (
         pop,
         gen,
@@ -337,8 +389,9 @@ class TubeSettings:
         Vertex count of the common angular grid of the rings.
     frames_deg : tuple of float
         Rotations of the frame S_O^H (0 and 45 degrees: eight subproblems per altitude).
-    initial : {"random", "corners"}
-        Initial populations: uniform in the box (the paper), or seeded with the box corners.
+    initial : {"random", "corners", "edges"}
+        Initial populations: uniform in the box (the paper), or seeded with the box corners (and the
+        midpoints of its edges).
     requested_population, requested_generations : int or None
         What the job asked for (None: the paper's defaults), before any budget reduction.
     budget_note : str
@@ -370,14 +423,21 @@ class TubeSettings:
         return 4 * len(self.frames_deg) * len(self.altitudes_m)
 
     @property
-    def n_corners(self) -> int:
-        """Corners simulated in the plan (0 for random initial populations)."""
-        return 2 ** len(self.parameters) if self.initial == "corners" else 0
+    def n_seeds(self) -> int:
+        """Seed vectors simulated in the plan (0 for random initial populations)."""
+        return seed_count(self.initial, len(self.parameters))
 
     @property
     def overhead_simulations(self) -> int:
-        """Simulations outside the subproblems: nominal crossings and trajectory, corners, Monte Carlo + its nominal."""
-        return 2 + self.n_corners + (self.mc_n + 1 if self.mc_n > 0 else 0)
+        """Simulations outside the subproblems: nominal crossings and trajectory, seeds, Monte Carlo + its nominal."""
+        return 2 + self.n_seeds + (self.mc_n + 1 if self.mc_n > 0 else 0)
+
+    @property
+    def max_simulations(self) -> int:
+        """Upper bound of the job's simulations (what the budget is checked against)."""
+        return self.overhead_simulations + self.n_subproblems * _subproblem_cost(
+            self.population, self.generations, self.n_seeds
+        )
 
     @property
     def planned_evaluations(self) -> int:
@@ -396,7 +456,7 @@ class TubeSettings:
             Keys used: ``altitudes_m``, ``parameters`` (or ``sensitivity``: a sobol.json document whose
             ``selected`` list is taken), ``population``, ``generations``, ``budget``, ``seed``,
             ``n`` (Monte Carlo samples of the comparison), ``mc_seed``, ``n_angles``, ``initial``
-            ("random" or "corners"; default random, corners when the budget reduces the run). Other keys
+            ("random", "corners" or "edges"; default random, seeded when the budget reduces the run). Other keys
             belong to other job kinds and are ignored.
 
         Raises
@@ -423,24 +483,28 @@ class TubeSettings:
         assert mc_seed is not None and n_angles is not None
         n_sub = 4 * len(FRAMES_DEG) * len(altitudes)
         overhead = 2 + (mc_n + 1 if mc_n > 0 else 0)
-        n_corners = 2 ** len(parameters)
+        d = len(parameters)
         initial = job.get("initial")
         if initial is not None and initial not in INITIAL_KINDS:
             raise CaseError("job.initial", f"must be one of {list(INITIAL_KINDS)}, got {initial!r}")
-        if initial == "corners" and n_corners > MAX_CORNERS:
+        if initial is not None and seed_count(initial, d) > MAX_SEEDS:
             raise CaseError(
                 "job.initial",
-                f"{len(parameters)} parameters have {n_corners} corners (at most {MAX_CORNERS}); use 'random'",
+                f"{d} parameters give {seed_count(initial, d)} {initial} seeds (at most {MAX_SEEDS}); use 'random'",
             )
         if initial is None:
-            # The paper's random start unless the budget forces a reduced run, where seeding the box
-            # corners buys most of the area for a few simulations.
-            pop, gen, note = _derive_run(budget, n_sub, overhead, population, generations)
-            reduced = bool(note)
-            initial = "corners" if reduced and n_corners <= MAX_CORNERS else "random"
-        if initial == "corners":
-            overhead += n_corners
-        pop, gen, note = _derive_run(budget, n_sub, overhead, population, generations)
+            # The paper's random start unless the budget forces a reduced run; there, seeding the box's
+            # corners and edge midpoints buys most of the area for a few simulations.
+            _, _, note = _derive_run(budget, n_sub, overhead, population, generations)
+            initial = "random"
+            if note and budget is not None:
+                for kind in ("edges", "corners"):
+                    if seed_count(kind, d) <= min(MAX_SEEDS, SEED_BUDGET_SHARE * budget):
+                        initial = kind
+                        break
+        n_seeds = seed_count(initial, d)
+        overhead += n_seeds
+        pop, gen, note = _derive_run(budget, n_sub, overhead, population, generations, n_seeds)
         return TubeSettings(
             altitudes_m=altitudes,
             parameters=parameters,
@@ -526,7 +590,7 @@ class Subproblem:
     frames_deg : tuple of float
         All frames of the job, used to keep the boundary candidates among this run's evaluations.
     seed_u : tuple of tuple of float
-        Decision vectors already simulated by the plan (the box corners) to seed the initial
+        Decision vectors already simulated by the plan (box corners, edge midpoints) to seed the initial
         population; empty for the paper's random start.
     seed_east_m, seed_north_m : tuple of tuple of float
         Their crossings at every job altitude, metres (NaN where not crossed).
@@ -658,9 +722,9 @@ class SubproblemResult:
 def plan_tube(case: Any, settings: TubeSettings) -> list[Subproblem]:
     """The nominal point at every altitude and the 8 subproblems per altitude.
 
-    Simulates the nominal descent (u = 0) and, for ``settings.initial == "corners"``, the 2^d corners
-    of the box, all in one batch; the corners travel with every subproblem so no worker simulates
-    them again.
+    Simulates the nominal descent (u = 0) and the seed design of ``settings.initial`` (none for the
+    paper's random start), all in one batch; the seeds travel with every subproblem so no worker
+    simulates them again.
 
     Raises
     ------
@@ -671,11 +735,10 @@ def plan_tube(case: Any, settings: TubeSettings) -> list[Subproblem]:
     columns = tuple(names.index(n) for n in settings.parameters)
     hw = np.array([float(case.uncertainty[c].half_width) for c in columns])
     alts = settings.altitudes_m
-    U = np.zeros((1 + settings.n_corners, len(names)))
-    if settings.n_corners:
-        corners = np.array(list(itertools.product((-1.0, 1.0), repeat=len(columns)))) * hw
-        U[1:, list(columns)] = corners
-    # The nominal and the corners in one batch: each crosses every job altitude once.
+    seeds = seed_design(settings.initial, len(columns)) * hw
+    U = np.zeros((1 + len(seeds), len(names)))
+    U[1:, list(columns)] = seeds
+    # The nominal and the seeds in one batch: each crosses every job altitude once.
     east, north, failed = _simulate(case, U, alts)
     if failed[0] or not (np.all(np.isfinite(east[0])) and np.all(np.isfinite(north[0]))):
         raise CaseError("case", "the nominal descent (u = 0) failed or did not cross every job altitude")
@@ -774,7 +837,7 @@ class _Archive:
         return rows, new
 
     def preload(self, U: FloatArray, east_m: FloatArray, north_m: FloatArray) -> NDArray[np.int64]:
-        """Add vectors simulated elsewhere (the plan's corners) without simulating; returns their rows."""
+        """Add vectors simulated elsewhere (the plan's seeds) without simulating; returns their rows."""
         U = np.ascontiguousarray(U, dtype=np.float64) + 0.0
         rows = np.empty(len(U), dtype=np.int64)
         for i, row in enumerate(U):
@@ -851,25 +914,35 @@ class _Run:
         return U
 
     def _seeded_population(self, seeds: FloatArray, ref_dirs: FloatArray) -> FloatArray:
-        """Initial decision vectors: for each weight vector the seed with the best Tchebycheff value.
+        """Initial decision vectors from the seeds, each seed used once, by Tchebycheff value.
 
-        A seed goes to the first weight that picks it; weights whose best seed is taken already get
-        a uniform random vector instead, so the population never starts with copies.
+        First every weight vector takes its best seed if no earlier weight took it; then the weights
+        left over take their best seed among those still unused; only when the seeds run out do
+        uniform random vectors fill the rest.
         """
         F, _ = self._objectives_of_rows(self.seed_rows)
         ideal = F.min(axis=0)
         # Tchebycheff g(x | w) = max_k w_k |F_k - z_k|; a zero weight still breaks ties on its objective.
         w = np.maximum(ref_dirs, 1e-6)
         g = np.max(w[:, None, :] * np.abs(F[None, :, :] - ideal), axis=2)
-        best = np.argmin(g, axis=1)
         rng = np.random.default_rng(self.sub.seed)
         lower, upper = np.array(self.sub.lower), np.array(self.sub.upper)
         X = lower + rng.random((len(ref_dirs), len(lower))) * (upper - lower)
-        used: set[int] = set()
-        for i, j in enumerate(best):
-            if int(j) not in used:
-                used.add(int(j))
+        taken = np.zeros(len(seeds), dtype=bool)
+        left: list[int] = []
+        for i in range(len(ref_dirs)):
+            j = int(np.argmin(g[i]))
+            if taken[j]:
+                left.append(i)
+            else:
+                taken[j] = True
                 X[i] = seeds[j]
+        for i in left:
+            if taken.all():
+                break
+            j = int(np.argmin(np.where(taken, np.inf, g[i])))
+            taken[j] = True
+            X[i] = seeds[j]
         return X
 
     def _objectives_of_rows(self, rows: NDArray[np.int64]) -> tuple[FloatArray, NDArray[np.bool_]]:
@@ -1044,7 +1117,7 @@ class TubeResult:
     mc_east_m, mc_north_m : tuple of arrays
         Monte Carlo crossings per job altitude (same order as ``settings.altitudes_m``).
     simulations : dict of str to int
-        ``nominal`` (crossings + trajectory), ``corners`` (the plan's seed design, 0 for a random
+        ``nominal`` (crossings + trajectory), ``seeds`` (the plan's seed design, 0 for a random
         start), ``subproblems``, ``montecarlo`` (with its nominal), ``total``.
     evaluations : int
         Objective evaluations of all subproblems (cache hits included).
@@ -1077,6 +1150,11 @@ class TubeResult:
         """The ring at an altitude (a job altitude, or interpolated between them)."""
         return self.tube.ring_at(altitude_m)
 
+    @property
+    def rings(self) -> dict[float, FloatArray]:
+        """Ring vertices per job altitude (see :meth:`rings_m`)."""
+        return self.rings_m()
+
     def rings_m(self) -> dict[float, FloatArray]:
         """Ring vertices per job altitude: (n_angles, 2) east/north arrays in metres, counter-clockwise."""
         return {r.altitude_m: np.column_stack([r.east_m, r.north_m]) for r in self.tube.rings}
@@ -1106,7 +1184,7 @@ class TubeResult:
             "n_angles": s.n_angles,
             "frames_deg": list(s.frames_deg),
             "initial": s.initial,
-            "n_corners": s.n_corners,
+            "n_seeds": s.n_seeds,
             "wall_time_s": self.wall_time_s,
             "workers": self.workers,
             "settings": s.to_dict(),
@@ -1274,13 +1352,13 @@ def assemble_tube(
             )
         )
     sub_sims = sum(r.simulations for r in results)
-    corners = settings.n_corners
+    seeds = settings.n_seeds
     sims = {
         "nominal": 2,
-        "corners": corners,
+        "seeds": seeds,
         "subproblems": sub_sims,
         "montecarlo": mc_sims,
-        "total": 2 + corners + sub_sims + mc_sims,
+        "total": 2 + seeds + sub_sims + mc_sims,
     }
     summary = tuple(
         {

@@ -74,19 +74,21 @@ def test_zonotope_ring_matches_the_exact_image() -> None:
     assert err.max() < 0.10 * ring.radius_m.max()
 
 
-def test_corner_start_beats_random_start_at_a_small_budget() -> None:
-    """A zonotope's vertices are images of box corners. Seeded with the 64 corners, population 21 and
-    20 generations (the per-subproblem share of a 20,000-simulation CE-5 job) reach 97 % of the exact
-    area, and more than the random start at the same settings."""
+def test_seeded_start_beats_random_start_at_a_small_budget() -> None:
+    """A zonotope's vertices are images of box corners and its edges images of box edges. At
+    population 29 and 15 generations (the per-subproblem share of a 20,000-simulation CE-5 job), the
+    corner seeds must reach 95 % of the exact area and corners + edge midpoints 98 %, each more than the
+    random start (which needs generations just to get near the boundary)."""
     m = linear_map()
     areas = {}
-    for initial in ("random", "corners"):
-        s = TubeSettings.from_job(m, {"altitudes_m": [1000], "population": 21, "generations": 20, "n": 0,
+    for initial in ("random", "corners", "edges"):
+        s = TubeSettings.from_job(m, {"altitudes_m": [1000], "population": 29, "generations": 15, "n": 0,
                                       "initial": initial})  # fmt: skip
         areas[initial] = _polygon(compute_tube(m, s, workers=1).tube.rings[0]).area
     true = shapely.Polygon(m.zonotope_m(1000.0)).area
-    assert 0.97 * true <= areas["corners"] <= true * (1 + 1e-9)
-    assert areas["corners"] > areas["random"]
+    assert 0.95 * true <= areas["corners"] <= true * (1 + 1e-9)
+    assert 0.98 * true <= areas["edges"] <= true * (1 + 1e-9)
+    assert areas["random"] < areas["corners"] < areas["edges"]
 
 
 @dataclass(frozen=True)
@@ -172,6 +174,31 @@ def test_simulations_are_counted_honestly_and_never_repeated() -> None:
     # Cache by vector: no optimiser vector is simulated twice (the MC and the plan's nominal aside).
     opt_U = np.vstack([U for U, a in cm.calls[1:] if a and len(U) != 51])
     assert len(np.unique(opt_U, axis=0)) == len(opt_U) == res.simulations["subproblems"]
+
+
+def test_seeded_budget_run_stays_within_budget_and_counts_every_simulation() -> None:
+    cm = CountingMap(linear_map())
+    s = TubeSettings.from_job(cm, {"altitudes_m": [9000, 1000], "budget": 12_000, "n": 100})
+    assert s.initial == "edges" and s.n_seeds == 256
+    res = compute_tube(cm, s, workers=1)
+    rows = sum(len(U) for U, _ in cm.calls)
+    assert res.simulations["total"] == rows <= s.max_simulations <= 12_000
+    assert res.simulations["seeds"] == 256
+
+
+def test_seed_designs() -> None:
+    from app.engine.reach import seed_count, seed_design
+
+    for d in (1, 2, 3, 6):
+        corners, edges = seed_design("corners", d), seed_design("edges", d)
+        assert corners.shape == (2**d, d) == (seed_count("corners", d), d)
+        assert edges.shape == (2**d + d * 2 ** (d - 1), d) == (seed_count("edges", d), d)
+        assert len(np.unique(edges, axis=0)) == len(edges)
+        assert np.all(np.abs(corners) == 1)
+        # Beyond the corners: one coordinate at 0 (the edge midpoint), the rest at the bounds.
+        zeros = (edges[2**d :] == 0).sum(axis=1)
+        assert np.all(zeros == 1) and np.all(np.abs(edges[2**d :]).sum(axis=1) == d - 1)
+    assert seed_design("random", 6).shape == (0, 6)
 
 
 def test_same_seed_same_ring_any_worker_count_other_seed_differs() -> None:
@@ -324,15 +351,16 @@ def test_defaults_are_the_papers(ce5: Any) -> None:
 @pytest.mark.parametrize("budget", [5_000, 20_000, 100_000])
 def test_budget_bounds_every_simulation(ce5: Any, budget: int) -> None:
     s = TubeSettings.from_job(ce5, {"budget": budget})
-    assert s.overhead_simulations + s.planned_evaluations <= budget
+    assert s.max_simulations <= budget
     assert s.population >= 10 and s.generations >= 1
-    assert s.budget_note and s.initial == "corners"
+    assert s.budget_note and s.initial != "random"
+    assert 0 < s.n_seeds <= 0.05 * budget
 
 
 def test_budget_with_given_population_stops_early(ce5: Any) -> None:
     s = TubeSettings.from_job(ce5, {"budget": 20_000, "population": 20})
     assert s.population == 20
-    assert s.overhead_simulations + s.planned_evaluations <= 20_000
+    assert s.max_simulations <= 20_000
     assert "early stop" in s.budget_note
 
 
