@@ -93,8 +93,8 @@ MAX_SEEDS = 4096
 #: A reduced run seeds its populations when the design costs at most this share of the budget.
 SEED_BUDGET_SHARE = 0.05
 # Budget mode: generations per population member. Measured on CE-5 at 20,000 simulations
-# (docs/tube.md): population 30 for 14 generations gave larger 9 km rings than 21 for 21 or 14 for 31
-# (three seeds each), the seeds already standing where a random start needs generations to go.
+# (docs/tube.md): population 30 for 14 generations gave larger 9 km rings than 21 for 21 or 14 for 31,
+# the seeds already standing where a random start needs generations to go.
 _BUDGET_GENERATIONS_PER_MEMBER = 0.5
 
 __all__ = [
@@ -284,9 +284,13 @@ def seed_design(initial: str, n_parameters: int) -> FloatArray:
 
 
 def _subproblem_cost(population: int, generations: int, n_seeds: int) -> int:
-    """Most simulations one subproblem can cause: P children per generation, plus the part of the
-    initial population that the plan's seeds do not fill (seeds are already simulated)."""
-    return population * generations + max(0, population - n_seeds)
+    """Most simulations one subproblem is charged: its population x (generations + 1) evaluations.
+
+    Seeded initial members are charged too although the plan simulated them already (``n_seeds`` is
+    kept for the record): the charge then equals ``planned_evaluations``, the figure the service's
+    preflight compares with the budget, and the saving shows as actual simulations below the budget.
+    """
+    return population * (generations + 1)
 
 
 def _derive_run(
@@ -349,7 +353,7 @@ def _derive_run(
     pop, gen = p_min, most_generations(p_min, PAPER_GENERATIONS)
     for p in range(PAPER_POPULATION, p_min - 1, -1):
         g = most_generations(p, PAPER_GENERATIONS)
-        if g >= min(PAPER_GENERATIONS, _BUDGET_GENERATIONS_PER_MEMBER * p):
+        if g >= min(PAPER_GENERATIONS, int(_BUDGET_GENERATIONS_PER_MEMBER * p)):
             pop, gen = p, g
             break
     return (
@@ -434,7 +438,9 @@ class TubeSettings:
 
     @property
     def max_simulations(self) -> int:
-        """Upper bound of the job's simulations (what the budget is checked against)."""
+        """Upper bound of the job's simulations (what the budget is checked against).
+
+        Equal to ``overhead_simulations + planned_evaluations``."""
         return self.overhead_simulations + self.n_subproblems * _subproblem_cost(
             self.population, self.generations, self.n_seeds
         )
