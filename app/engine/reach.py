@@ -3,9 +3,10 @@
 Three steps, each a pure function whose inputs and outputs pickle and round-trip through JSON, so a
 service can fan the middle one out over workers:
 
-* :func:`plan_tube` simulates the nominal descent once (u = 0) to get O^H at every altitude and
-  returns one :class:`Subproblem` per (altitude, frame, quadrant): the four quadrant problems of
-  equations (17)-(20) in S_O^H and the four in the frame rotated by 45 degrees.
+* :func:`plan_tube` simulates the nominal descent once (u = 0) to get O^H at every altitude (and,
+  for a seeded start, the seed design in the same batch) and returns one :class:`Subproblem` per
+  (altitude, frame, quadrant): the four quadrant problems of equations (17)-(20) in S_O^H and the four
+  in the frame rotated by 45 degrees.
 * :func:`solve_subproblem` / :func:`solve_subproblems` run pymoo's MOEA/D (Tchebycheff, neighbourhood
   20, neighbour-mating probability 0.9, SBX + polynomial mutation) on subproblems. Several
   subproblems given together run in lock step: each round every MOEA/D asks for its next offspring
@@ -17,7 +18,7 @@ service can fan the middle one out over workers:
   subproblems (a point found by a 9 km subproblem can be on the 1 km boundary), resamples the rings to
   one angular grid, and compares them with an independent Monte Carlo cloud of the same case.
 
-:func:`compute_tube` does the three locally, one process per core.
+:func:`compute_tube` does the three locally, one process per core (:func:`solve_local`).
 
 The model is either an :class:`app.engine.Case` (simulated by ``app.engine.simulate_batch``) or any
 object with the same ``uncertainty``, ``ground_altitude_m`` and ``deployment.altitude_m`` plus its own
@@ -100,6 +101,7 @@ _BUDGET_GENERATIONS_PER_MEMBER = 0.5
 __all__ = [
     "PAPER_ALTITUDES_M",
     "PAPER_PARAMETERS",
+    "AltitudeMetrics",
     "LinearMap",
     "Subproblem",
     "SubproblemResult",
@@ -108,6 +110,8 @@ __all__ = [
     "assemble_tube",
     "compute_tube",
     "plan_tube",
+    "seed_count",
+    "seed_design",
     "solve_local",
     "solve_subproblem",
     "solve_subproblems",
@@ -1104,6 +1108,7 @@ class AltitudeMetrics:
     nominal_north_m: float
 
     def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dictionary; NaN (no Monte Carlo cloud) becomes null."""
         return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(self).items()}
 
 
