@@ -125,7 +125,9 @@ def main() -> None:
     out["solve_ivp_numpy"] = {
         "wall_s_per_descent": base["wall_s"],
         "rhs_calls": base["rhs_calls"],
-        "landing_difference_m": math.hypot(base["east_m"] - nominal.east_m[0, 0], base["north_m"] - nominal.north_m[0, 0]),
+        "landing_difference_m": math.hypot(
+            base["east_m"] - nominal.east_m[0, 0], base["north_m"] - nominal.north_m[0, 0]
+        ),
         "speedup_numba_1_thread": base["wall_s"] / (ms / 1e3),
     }
     print(json.dumps(out, indent=2))
@@ -133,9 +135,10 @@ def main() -> None:
 
 def _cpu_model() -> str:
     try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
     except OSError:
         pass
     return platform.processor()

@@ -14,6 +14,8 @@ from typing import Annotated, Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from app.engine.case import UNCERTAIN_PARAMETERS
+
 UncertainName = Literal[
     "wind_direction_deg",
     "wind_speed_pct",
@@ -28,18 +30,6 @@ UncertainName = Literal[
 ]
 """The uncertain parameters the engine knows (Table 1 of the paper)."""
 
-UNCERTAIN_UNITS: dict[str, str] = {
-    "wind_direction_deg": "deg",
-    "wind_speed_pct": "%",
-    "density_pct": "%",
-    "deployment_altitude_m": "m",
-    "drag_area_m2": "m2",
-    "east_offset_m": "m",
-    "speed_mps": "m/s",
-    "mass_kg": "kg",
-    "flight_path_angle_deg": "deg",
-    "heading_deg": "deg",
-}
 
 Altitude_m = Annotated[float, Field(ge=-500.0, le=80_000.0, description="Altitude above sea level, m.")]
 
@@ -171,8 +161,8 @@ class UncertainParameterSpec(SpecModel):
 
     @model_validator(mode="after")
     def _unit_matches(self) -> Self:
-        if self.unit is not None and self.unit != UNCERTAIN_UNITS[self.name]:
-            raise ValueError(f"{self.name} is measured in {UNCERTAIN_UNITS[self.name]!r}, got {self.unit!r}")
+        if self.unit is not None and self.unit != UNCERTAIN_PARAMETERS[self.name]:
+            raise ValueError(f"{self.name} is measured in {UNCERTAIN_PARAMETERS[self.name]!r}, got {self.unit!r}")
         return self
 
 
