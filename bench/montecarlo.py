@@ -15,16 +15,7 @@ import os
 import platform
 import time
 
-
-def _cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
+from machine import cpu_model
 
 
 def main() -> None:
@@ -76,7 +67,7 @@ def main() -> None:
                 },
                 "machine": {
                     "cpus": os.cpu_count(),
-                    "processor": _cpu_model(),
+                    "processor": cpu_model(),
                     "numba_threads": numba.get_num_threads(),
                     "python": platform.python_version(),
                     "load_average_1min_before": round(load_before[0], 2),

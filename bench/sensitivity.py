@@ -15,6 +15,8 @@ import os
 import platform
 import time
 
+from machine import cpu_model
+
 PAPER_SIX = (
     "wind_direction_deg",
     "wind_speed_pct",
@@ -24,16 +26,6 @@ PAPER_SIX = (
     "east_offset_m",
 )
 
-
-def _cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def main() -> None:
@@ -86,7 +78,7 @@ def main() -> None:
                 "extra_vs_paper": [p for p in res.selected if p not in PAPER_SIX],
                 "machine": {
                     "cpus": os.cpu_count(),
-                    "processor": _cpu_model(),
+                    "processor": cpu_model(),
                     "numba_threads": numba.get_num_threads(),
                     "python": platform.python_version(),
                     "load_average_1min_before": round(load_before[0], 2),

@@ -16,6 +16,7 @@ import sys
 import time
 
 import numpy as np
+from machine import cpu_model
 
 BASELINE = r"""
 import json, math, os, sys, time
@@ -85,7 +86,7 @@ def main() -> None:
     U = np.clip(rng.normal(0.0, hw / 3.0, size=(args.n, hw.size)), -hw, hw)
 
     out: dict[str, object] = {
-        "machine": {"cpus": os.cpu_count(), "processor": _cpu_model(), "python": platform.python_version(),
+        "machine": {"cpus": os.cpu_count(), "processor": cpu_model(), "python": platform.python_version(),
                     "numba": numba.__version__},
         "descents": args.n,
     }  # fmt: skip
@@ -132,16 +133,6 @@ def main() -> None:
     }
     print(json.dumps(out, indent=2))
 
-
-def _cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor()
 
 
 if __name__ == "__main__":
