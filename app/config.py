@@ -47,6 +47,12 @@ class Settings(BaseSettings):
 
     max_budget: int = Field(default=2_000_000, ge=1, description="Cap on simulations per job.")
     max_body_bytes: int = Field(default=1_048_576, ge=1024, description="Largest accepted request body.")
+    status_cache_ttl_s: float = Field(
+        default=0.25,
+        ge=0,
+        le=10,
+        description="GET /jobs/{id} answers may be this old (workers report progress every 0.5 s); 0 disables.",
+    )
 
     heartbeat_interval_s: float = Field(default=5.0, gt=0)
     heartbeat_timeout_s: float = Field(default=60.0, gt=0, description="Running job presumed dead after.")

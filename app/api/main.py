@@ -20,6 +20,7 @@ from fastapi.middleware.cors import CORSMiddleware
 
 from app.api import errors, openapi
 from app.api.routes import cases, health, jobs
+from app.api.status_cache import StatusCache, StatusCacheMiddleware
 from app.config import Settings, ensure_api_keys, get_settings
 from app.jobs import JobService, Sweeper, make_celery
 from app.store import JobStore
@@ -101,7 +102,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     state.generated_api_key = generated
     state.api_key_digests = [hashlib.sha256(k.encode()).digest() for k in settings.api_keys]
     state.case_cache = {}
+    state.status_cache = StatusCache(settings.status_cache_ttl_s)
 
+    # Added before CORS, so that CORS wraps it and cached answers carry the CORS headers too.
+    app.add_middleware(
+        StatusCacheMiddleware,
+        cache=state.status_cache,
+        prefix=f"{API_PREFIX}/jobs/",
+        read_requires_key=settings.read_requires_key,
+        key_digests=state.api_key_digests,
+    )
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware,

@@ -6,7 +6,7 @@ import hashlib
 import json
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Header, HTTPException, Path, Query, Response
+from fastapi import APIRouter, Header, HTTPException, Path, Query, Request, Response
 from fastapi.responses import JSONResponse, PlainTextResponse
 
 from app.api import formats
@@ -81,16 +81,24 @@ def list_jobs(
     return JobsPublic(data=[JobPublic.from_record(r) for r in records], count=total, limit=limit, offset=offset)
 
 
-@router.get("/{job_id}", responses=_404)
-async def get_job(job_id: JobId, store: StoreDep, _: ReaderDep) -> JobPublic:
-    """Status, stage, progress (0..1), attempts, simulations used, timings and error of one job."""
+@router.get("/{job_id}", response_model=JobPublic, responses=_404)
+async def get_job(job_id: JobId, request: Request, _: ReaderDep) -> Response:
+    """Status, stage, progress (0..1), attempts, simulations used, timings and error of one job.
+
+    The answer may be up to ``TUBES_STATUS_CACHE_TTL_S`` (default 0.25 s) old.
+    """
     # The hot path of every polling client. `async def` with the read done inline: one indexed
     # primary-key SELECT of small columns takes less time than the two thread-pool hops a sync
-    # route costs (endpoint and response validation), and those hops dominated its latency.
-    record = store.get_job(job_id, full=False)
+    # route costs. The body is serialized once here and kept for app.api.status_cache, which
+    # answers the next polls of this job without entering FastAPI at all. Nothing awaits between
+    # the read and the put, so a slower, older read can never overwrite a newer one.
+    state = request.app.state
+    record = state.store.get_job(job_id, full=False)
     if record is None:
         raise HTTPException(404, f"no job with id {job_id}")
-    return JobPublic.from_record(record)
+    body = JobPublic.from_record(record).model_dump_json().encode()
+    state.status_cache.put(job_id, body)
+    return Response(body, media_type="application/json")
 
 
 @router.get(
@@ -130,6 +138,9 @@ def get_result(
 
 
 @router.delete("/{job_id}", responses={**_401, **_404, 409: {"model": Message, "description": "already finished"}})
-def cancel_job(job_id: JobId, service: ServiceDep, _: WriterDep) -> JobPublic:
+def cancel_job(job_id: JobId, request: Request, service: ServiceDep, _: WriterDep) -> JobPublic:
     """Cancel a queued or running job (its tasks are revoked and it is marked cancelled)."""
-    return JobPublic.from_record(service.cancel(job_id))
+    record = service.cancel(job_id)
+    # Read-your-writes: the canceller's next poll must not see the cached 'running'.
+    request.app.state.status_cache.invalidate(job_id)
+    return JobPublic.from_record(record)

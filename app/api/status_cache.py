@@ -1,0 +1,130 @@
+"""A micro-cache for the status poll, ``GET /api/v1/jobs/{id}``.
+
+A recovery dashboard polls the status of a few jobs, and a hundred of them polling back to back
+make this one route most of the API's traffic. Its answer changes when a worker reports progress
+(every second or so), so holding the serialized answer for a fraction of a second costs no
+information but turns nearly every poll into a dictionary lookup: the same trade as a reverse
+proxy's micro-cache (nginx ``proxy_cache_valid 200 1s``), inside the process.
+
+The route stays the source of truth: it reads the store, answers, and puts its answer here. The
+middleware serves only fresh entries and passes everything else (unknown ids, a missing or wrong
+key when reads need one, other methods and paths) to the app unchanged, so errors keep one
+format. Writes made through this process (DELETE) drop their entry at once; a change made
+elsewhere (a worker, another API process) is visible after at most ``ttl_s``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import time
+from collections import OrderedDict
+from collections.abc import Awaitable, Callable, MutableMapping, Sequence
+from typing import Any
+
+Scope = MutableMapping[str, Any]
+Message = MutableMapping[str, Any]
+Receive = Callable[[], Awaitable[Message]]
+Send = Callable[[Message], Awaitable[None]]
+ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
+
+JSON_HEADERS = [(b"content-type", b"application/json")]
+
+
+class StatusCache:
+    """Serialized job status bodies by job id, each fresh for ``ttl_s`` seconds (0 disables it).
+
+    Bounded (least recently stored entries go first), so a client walking many ids cannot grow it.
+    Not thread-safe by design: it is used from the event loop only (the route is ``async def``).
+    """
+
+    def __init__(self, ttl_s: float, max_entries: int = 4096) -> None:
+        self.ttl_s = ttl_s
+        self.max_entries = max_entries
+        self._entries: OrderedDict[str, tuple[float, bytes]] = OrderedDict()
+        self.hits = 0
+
+    @property
+    def enabled(self) -> bool:
+        return self.ttl_s > 0
+
+    def get(self, job_id: str) -> bytes | None:
+        """The cached body if it is still fresh, else None."""
+        entry = self._entries.get(job_id)
+        if entry is None:
+            return None
+        expires_at, body = entry
+        if time.monotonic() >= expires_at:
+            del self._entries[job_id]
+            return None
+        self.hits += 1
+        return body
+
+    def put(self, job_id: str, body: bytes) -> None:
+        if not self.enabled:
+            return
+        self._entries[job_id] = (time.monotonic() + self.ttl_s, body)
+        self._entries.move_to_end(job_id)
+        while len(self._entries) > self.max_entries:
+            self._entries.popitem(last=False)
+
+    def invalidate(self, job_id: str) -> None:
+        self._entries.pop(job_id, None)
+
+    def __len__(self) -> int:
+        return len(self._entries)
+
+
+class StatusCacheMiddleware:
+    """Answers ``GET {prefix}{id}`` from a :class:`StatusCache` hit; anything else goes to ``app``.
+
+    ``key_digests`` are the SHA-256 digests of the accepted API keys; with ``read_requires_key`` a
+    hit is served only to a request carrying one of them (the app answers the others with its 401).
+    """
+
+    def __init__(
+        self,
+        app: ASGIApp,
+        *,
+        cache: StatusCache,
+        prefix: str,
+        read_requires_key: bool,
+        key_digests: Sequence[bytes],
+    ) -> None:
+        self.app = app
+        self.cache = cache
+        self.prefix = prefix
+        self.read_requires_key = read_requires_key
+        self.key_digests = list(key_digests)
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        body = self._hit(scope) if scope["type"] == "http" and self.cache.enabled else None
+        if body is None:
+            await self.app(scope, receive, send)
+            return
+        headers = [*JSON_HEADERS, (b"content-length", str(len(body)).encode())]
+        await send({"type": "http.response.start", "status": 200, "headers": headers})
+        await send({"type": "http.response.body", "body": body})
+
+    def _hit(self, scope: Scope) -> bytes | None:
+        if scope["method"] != "GET" or scope.get("query_string"):
+            return None
+        path: str = scope["path"]
+        if not path.startswith(self.prefix):
+            return None
+        job_id = path[len(self.prefix) :]
+        if not job_id or "/" in job_id:
+            return None
+        if self.read_requires_key and not self._has_valid_key(scope):
+            return None
+        return self.cache.get(job_id)
+
+    def _has_valid_key(self, scope: Scope) -> bool:
+        for name, value in scope["headers"]:
+            if name == b"authorization":
+                scheme, _, token = value.decode("latin-1").partition(" ")
+                if scheme.lower() != "bearer" or not token.strip():
+                    return False
+                given = hashlib.sha256(token.strip().encode()).digest()
+                return any(hmac.compare_digest(given, k) for k in self.key_digests)
+        return False

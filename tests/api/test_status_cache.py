@@ -1,0 +1,114 @@
+"""The status micro-cache (app.api.status_cache): what it may serve, to whom, and for how long.
+
+The app is real (a SQLite store, the embedded broker); the changes a worker would make are made
+through the same JobStore methods the worker calls.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from api_support import AUTH
+from fastapi.testclient import TestClient
+
+from app.api.status_cache import StatusCache
+from app.schemas.jobs import JobPublic
+
+
+def _submit(client: TestClient, spec: dict[str, Any]) -> str:
+    res = client.post("/api/v1/jobs", json={"kind": "simulate", "spec": spec}, headers=AUTH)
+    assert res.status_code == 202, res.text
+    return str(res.json()["id"])
+
+
+def _run_as_worker(client: TestClient, job_id: str, progress: float) -> None:
+    store = client.app.state.store  # type: ignore[attr-defined]
+    assert store.claim(job_id, "test-worker", stale_after_s=60, max_attempts=3) is not None
+    assert store.report_progress(job_id, progress, "simulate")
+
+
+def test_entries_expire_are_bounded_and_can_be_dropped() -> None:
+    cache = StatusCache(ttl_s=0.05, max_entries=2)
+    cache.put("a", b"1")
+    assert cache.get("a") == b"1"
+    time.sleep(0.06)
+    assert cache.get("a") is None
+    for key in "abc":
+        cache.put(key, key.encode())
+    assert len(cache) == 2 and cache.get("a") is None and cache.get("c") == b"c"
+    cache.invalidate("c")
+    assert cache.get("c") is None
+    off = StatusCache(ttl_s=0)
+    off.put("a", b"1")
+    assert not off.enabled and off.get("a") is None
+
+
+def test_a_poll_within_the_ttl_is_the_cached_answer_and_a_later_one_is_fresh(
+    make_client: Any, ce5: dict[str, Any]
+) -> None:
+    client = make_client(status_cache_ttl_s=0.5)
+    job_id = _submit(client, ce5)
+    first = client.get(f"/api/v1/jobs/{job_id}")
+    assert first.status_code == 200 and first.json()["status"] == "queued"
+    JobPublic.model_validate_json(first.content)
+    _run_as_worker(client, job_id, 0.4)
+
+    hits = client.app.state.status_cache.hits  # type: ignore[attr-defined]
+    second = client.get(f"/api/v1/jobs/{job_id}")
+    assert second.content == first.content  # served from the cache: the worker's change is not seen yet
+    assert second.headers["content-type"] == "application/json"
+    assert client.app.state.status_cache.hits == hits + 1  # type: ignore[attr-defined]
+
+    time.sleep(0.55)
+    fresh = client.get(f"/api/v1/jobs/{job_id}").json()
+    assert fresh["status"] == "running" and fresh["progress"] == 0.4
+
+
+def test_cancel_is_seen_at_once_by_the_next_poll(make_client: Any, ce5: dict[str, Any]) -> None:
+    client = make_client(status_cache_ttl_s=5.0)
+    job_id = _submit(client, ce5)
+    assert client.get(f"/api/v1/jobs/{job_id}").json()["status"] == "queued"
+    assert client.delete(f"/api/v1/jobs/{job_id}", headers=AUTH).status_code == 200
+    assert client.get(f"/api/v1/jobs/{job_id}").json()["status"] == "cancelled"
+
+
+def test_with_keyed_reads_a_cached_answer_still_needs_a_valid_key(make_client: Any, ce5: dict[str, Any]) -> None:
+    client = make_client(status_cache_ttl_s=5.0, read_requires_key=True)
+    job_id = _submit(client, ce5)
+    url = f"/api/v1/jobs/{job_id}"
+    assert client.get(url, headers=AUTH).status_code == 200  # now cached
+    assert client.get(url).status_code == 401
+    assert client.get(url, headers={"Authorization": "Bearer wrong"}).status_code == 401
+    assert client.get(url, headers={"Authorization": "Basic " + AUTH["Authorization"][7:]}).status_code == 401
+    assert client.get(url, headers=AUTH).status_code == 200
+
+
+def test_cached_answers_carry_the_cors_headers(make_client: Any, ce5: dict[str, Any]) -> None:
+    origin = "https://ops.example"
+    client = make_client(status_cache_ttl_s=5.0, cors_origins=[origin])
+    job_id = _submit(client, ce5)
+    for _ in range(2):  # the first fills the cache, the second is a hit
+        res = client.get(f"/api/v1/jobs/{job_id}", headers={"Origin": origin})
+        assert res.status_code == 200 and res.headers["access-control-allow-origin"] == origin
+    assert client.app.state.status_cache.hits >= 1  # type: ignore[attr-defined]
+
+
+def test_unknown_ids_and_other_paths_are_not_cached(make_client: Any, ce5: dict[str, Any]) -> None:
+    client = make_client(status_cache_ttl_s=5.0)
+    for _ in range(2):
+        res = client.get("/api/v1/jobs/no-such-job")
+        assert res.status_code == 404 and "no-such-job" in res.json()["detail"]
+    job_id = _submit(client, ce5)
+    client.get(f"/api/v1/jobs/{job_id}")
+    assert client.get(f"/api/v1/jobs/{job_id}/result").status_code == 409  # not the status answer
+    assert client.post(f"/api/v1/jobs/{job_id}", headers=AUTH).status_code == 405
+
+
+def test_a_zero_ttl_turns_the_cache_off(make_client: Any, ce5: dict[str, Any]) -> None:
+    client = make_client(status_cache_ttl_s=0)
+    job_id = _submit(client, ce5)
+    assert client.get(f"/api/v1/jobs/{job_id}").json()["status"] == "queued"
+    _run_as_worker(client, job_id, 0.25)
+    assert client.get(f"/api/v1/jobs/{job_id}").json()["progress"] == 0.25
+    assert client.app.state.status_cache.hits == 0  # type: ignore[attr-defined]
