@@ -7,8 +7,10 @@
 #
 # Without PostgreSQL the job store is a SQLite file on the shared `tubes-data` volume (fine on one
 # host); workers on other machines need DATABASE_URL pointing at a PostgreSQL they can all reach.
-
-name: reachable-tubes
+#
+# Valid for Compose v2 (`docker compose`) and for Debian's docker-compose 1.29 alike, so it names
+# no project (the directory does) and depends on nothing under a profile: the API waits for the
+# database itself at start-up (JobStore.create_schema), and no job reaches a worker before that.
 
 x-tubes-environment: &tubes-environment
   REDIS_URL: redis://redis:6379/0
@@ -45,9 +47,6 @@ services:
     depends_on:
       redis:
         condition: service_healthy
-      postgres:
-        condition: service_healthy
-        required: false
     healthcheck:
       test:
         - CMD
@@ -79,9 +78,6 @@ services:
     depends_on:
       redis:
         condition: service_healthy
-      postgres:
-        condition: service_healthy
-        required: false
     healthcheck:
       test: ["CMD-SHELL", "celery -A worker.celery_app inspect ping --destination celery@$$HOSTNAME --timeout 10"]
       interval: 30s

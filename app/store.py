@@ -8,6 +8,7 @@ several machines and the sweeper can race without a lock service: whoever loses 
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -38,6 +39,8 @@ from sqlalchemy import (
 from sqlalchemy.engine import Engine
 from sqlalchemy.exc import IntegrityError, OperationalError, ProgrammingError
 from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sessionmaker
+
+log = logging.getLogger(__name__)
 
 STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
 ACTIVE = ("queued", "running")
@@ -217,17 +220,31 @@ class JobStore:
         with self._sessions.begin() as session:
             yield session
 
-    def create_schema(self) -> None:
-        """Create the tables if absent (idempotent; tolerates another process doing the same)."""
-        for attempt in range(5):
+    def create_schema(self, wait_s: float = 60.0) -> None:
+        """Create the tables if absent (idempotent; tolerates another process doing the same).
+
+        Waits up to ``wait_s`` seconds for a database that does not accept connections yet: in a
+        container stack the API may start before PostgreSQL is ready, and nothing can be queued
+        before this returns.
+        """
+        deadline = time.monotonic() + wait_s
+        races = 0
+        while True:
             try:
                 Base.metadata.create_all(self.engine)
                 return
-            except (IntegrityError, ProgrammingError, OperationalError):
+            except (IntegrityError, ProgrammingError):
                 # Two processes creating the same table at once: the loser retries and finds it.
-                if attempt == 4:
+                races += 1
+                if races == 5:
                     raise
-                time.sleep(0.2 * (attempt + 1))
+                time.sleep(0.2 * races)
+            except OperationalError as exc:
+                # Not reachable yet, or (SQLite) the same race as above: both pass with time.
+                if time.monotonic() > deadline:
+                    raise
+                log.warning("job store not ready (%s); retrying", str(exc.orig).strip().splitlines()[0][:200])
+                time.sleep(1.0)
 
     def dispose(self) -> None:
         self.engine.dispose()

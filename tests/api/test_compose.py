@@ -1,5 +1,6 @@
 """docker-compose.yml and the Dockerfile it builds: parsed here, and checked by `docker compose config`
-where the compose plugin exists."""
+where the compose plugin exists, else by Debian's docker-compose 1.29 (which `scripts/setup --dev`
+installs), whose schema is the stricter of the two."""
 
 from __future__ import annotations
 
@@ -35,7 +36,8 @@ def test_services_healthchecks_and_volumes(compose: dict[str, Any]) -> None:
         assert env["REDIS_URL"].startswith("redis://redis:")
         assert env["DATABASE_URL"].startswith("${DATABASE_URL:-sqlite:////data/")
         assert svc["depends_on"]["redis"]["condition"] == "service_healthy"
-        assert svc["depends_on"]["postgres"]["required"] is False  # only with --profile postgres
+        # Depending on a profiled service breaks `up` without that profile on Compose 1.x.
+        assert set(svc["depends_on"]) == {"redis"}
     assert set(compose["volumes"]) >= {"tubes-data", "redis-data", "pg-data"}
     assert "redis-data:/data" in services["redis"]["volumes"]
 
@@ -63,14 +65,37 @@ def test_the_dockerfile_builds_what_compose_runs(compose: dict[str, Any]) -> Non
     assert "USER tubes" in dockerfile and "HEALTHCHECK" in dockerfile
 
 
-def test_docker_compose_config_accepts_it() -> None:
+def _compose_command() -> list[str] | None:
     docker = shutil.which("docker")
-    if docker is None or subprocess.run([docker, "compose", "version"], capture_output=True).returncode != 0:
-        pytest.skip("the docker compose plugin is not installed here")
+    if docker and subprocess.run([docker, "compose", "version"], capture_output=True).returncode == 0:
+        return [docker, "compose"]
+    legacy = shutil.which("docker-compose")
+    return [legacy] if legacy else None
+
+
+def test_docker_compose_config_accepts_it() -> None:
+    command = _compose_command()
+    if command is None:
+        pytest.skip("neither the docker compose plugin nor docker-compose is installed here")
     for args in ([], ["--profile", "postgres"]):
         res = subprocess.run(
-            [docker, "compose", "-f", str(REPO / "docker-compose.yml"), *args, "config", "--quiet"],
+            [*command, "-f", str(REPO / "docker-compose.yml"), *args, "config", "--quiet"],
             capture_output=True,
             text=True,
+            cwd=REPO,
         )
         assert res.returncode == 0, res.stderr
+        assert "WARNING" not in res.stderr, res.stderr
+
+
+def test_docker_compose_config_rejects_a_broken_file(tmp_path: Path) -> None:
+    # The check above means something only if the validator refuses a bad file.
+    command = _compose_command()
+    if command is None:
+        pytest.skip("neither the docker compose plugin nor docker-compose is installed here")
+    good = (REPO / "docker-compose.yml").read_text()
+    broken = good.replace("    restart: unless-stopped\n", "    restart: unless-stopped\n    no_such_option: 1\n", 1)
+    assert broken != good
+    (tmp_path / "docker-compose.yml").write_text(broken)
+    res = subprocess.run([*command, "config", "--quiet"], capture_output=True, text=True, cwd=tmp_path)
+    assert res.returncode != 0

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import pytest
 from sqlalchemy import update
+from sqlalchemy.exc import OperationalError
 
 from app.store import IdempotencyConflictError, JobPartRow, JobRow, JobStore, utcnow
 
@@ -208,3 +209,46 @@ def test_a_part_that_keeps_killing_workers_fails_its_job(store: JobStore) -> Non
         store.sweep_parts(stale_after_s=10, max_attempts=2, redispatch_after_s=600)
     job = store.get_job(job_id, full=False)
     assert job is not None and job.status == "failed" and "subproblem group 0" in (job.error or "")
+
+
+def test_start_up_waits_for_a_database_that_is_not_there_yet() -> None:
+    # A PostgreSQL database created 1.5 s after start-up, as by a postgres container initialising.
+    import sqlalchemy as sa
+    from api_support import PG_URL
+
+    name = f"tubes_wait_{uuid.uuid4().hex[:10]}"
+    admin = sa.create_engine(PG_URL, isolation_level="AUTOCOMMIT")
+    try:
+        with admin.connect() as conn:
+            conn.execute(sa.text("SELECT 1"))
+    except sa.exc.OperationalError as exc:
+        pytest.skip(f"no PostgreSQL at {PG_URL}: {exc}")
+
+    def create() -> None:
+        with admin.connect() as conn:
+            conn.execute(sa.text(f"CREATE DATABASE {name}"))
+
+    store = JobStore(PG_URL.rsplit("/", 1)[0] + f"/{name}")
+    timer = threading.Timer(1.5, create)
+    timer.start()
+    t0 = time.monotonic()
+    try:
+        store.create_schema(wait_s=30)
+        assert time.monotonic() - t0 >= 1.4
+        assert new_job(store)
+    finally:
+        timer.cancel()
+        timer.join()
+        store.dispose()
+        with admin.connect() as conn:
+            conn.execute(sa.text(f"DROP DATABASE IF EXISTS {name}"))
+        admin.dispose()
+
+
+def test_start_up_gives_up_on_an_unreachable_database() -> None:
+    store = JobStore("postgresql+psycopg://postgres@127.0.0.1:1/none?connect_timeout=1")
+    t0 = time.monotonic()
+    with pytest.raises(OperationalError, match=r"(?i)connect|refused"):
+        store.create_schema(wait_s=1.0)
+    assert 1.0 <= time.monotonic() - t0 < 10
+    store.dispose()
