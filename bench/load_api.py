@@ -4,12 +4,17 @@ By default it starts the service exactly as the README does (`tubes serve`: SQLi
 broker and worker, in a temporary directory), submits a long Monte Carlo job so that the worker is
 computing throughout, and then runs the clients against that job's status. Prints one JSON object.
 
-    python bench/load_api.py                      # 100 clients, 15 s, each polling every 100 ms
-    python bench/load_api.py --think-ms 0         # closed loop: as fast as the server answers
+    python bench/load_api.py                      # 100 clients back to back (wrk), 3 runs of 15 s
+    python bench/load_api.py --think-ms 100       # each client polls every 100 ms (asyncio client)
+    python bench/load_api.py --status-cache-ttl 0 # without the status micro-cache
     python bench/load_api.py --url http://host:8000 --job-id ID   # an existing server
 
-The clients are a small asyncio HTTP/1.1 keep-alive client rather than httpx or locust: on a 2-core
-machine that also runs the server and the worker, a heavier client would measure itself.
+Back-to-back clients are wrk's (Debian package `wrk`, one thread): written in C it costs a fraction
+of the server's CPU per request, which matters on a 2-core machine that also runs the server and
+the worker. Paced clients (a pause between requests) are a small asyncio HTTP/1.1 keep-alive
+client, since wrk 4 cannot pace. Before the load, a sleeping probe measures how late this machine
+wakes an idle process (on a shared virtual machine the hypervisor adds tens of milliseconds now
+and then); no server can answer faster than that floor.
 """
 
 from __future__ import annotations
@@ -31,6 +36,8 @@ import time
 import urllib.request
 from pathlib import Path
 from typing import Any
+
+from machine import cpu_model
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -54,7 +61,7 @@ def http_json(method: str, url: str, body: Any = None, key: str | None = None) -
 class Service:
     """`tubes serve` in a temporary directory, with no settings (the README's command)."""
 
-    def __init__(self, worker_concurrency: int | None) -> None:
+    def __init__(self, worker_concurrency: int | None, status_cache_ttl_s: float | None) -> None:
         self.dir = Path(tempfile.mkdtemp(prefix="tubes-load-"))
         self.port = free_port()
         self.url = f"http://127.0.0.1:{self.port}"
@@ -62,6 +69,8 @@ class Service:
         env = {k: v for k, v in env.items() if not k.startswith("TUBES_")}
         if worker_concurrency:
             env["TUBES_WORKER_CONCURRENCY"] = str(worker_concurrency)
+        if status_cache_ttl_s is not None:
+            env["TUBES_STATUS_CACHE_TTL_S"] = str(status_cache_ttl_s)
         env["PYTHONUNBUFFERED"] = "1"
         self.log = (self.dir / "serve.log").open("wb")
         tubes = str(Path(sys.executable).with_name("tubes"))
@@ -171,6 +180,60 @@ async def run_load(
     }
 
 
+WRK_UNITS_MS = {"us": 1e-3, "ms": 1.0, "s": 1e3, "m": 6e4}
+
+
+def _wrk_ms(text: str) -> float:
+    """'4.61ms' -> 4.61; wrk prints us, ms, s or m."""
+    for unit in ("us", "ms", "s", "m"):
+        if text.endswith(unit):
+            return round(float(text[: -len(unit)]) * WRK_UNITS_MS[unit], 2)
+    raise ValueError(f"not a wrk duration: {text!r}")
+
+
+def run_wrk(url: str, job_id: str, clients: int, duration_s: float, threads: int = 1) -> dict[str, Any]:
+    """One closed-loop wrk run (each connection sends its next request as soon as it has an answer)."""
+    target = f"{url}/api/v1/jobs/{job_id}"
+    cmd = ["wrk", f"-t{threads}", f"-c{clients}", f"-d{duration_s:g}s", "--latency", "--timeout", "5s", target]
+    out = subprocess.run(cmd, capture_output=True, text=True, check=True, timeout=duration_s + 60).stdout
+    result: dict[str, Any] = {"errors": 0}
+    lines = out.splitlines()
+    for i, line in enumerate(lines):
+        words = line.split()
+        if line.strip() == "Latency Distribution":
+            for row in lines[i + 1 : i + 5]:
+                pct, value = row.split()
+                result[f"p{pct.rstrip('%')}_ms"] = _wrk_ms(value)
+        elif words[:1] == ["Latency"]:
+            result["mean_ms"], result["max_ms"] = _wrk_ms(words[1]), _wrk_ms(words[3])
+        elif "requests in" in line:
+            result["requests"] = int(words[0])
+        elif line.startswith("Requests/sec:"):
+            result["rps"] = round(float(words[1]), 1)
+        elif line.strip().startswith("Socket errors:"):
+            result["errors"] += sum(int(w.rstrip(",")) for w in words[3::2])
+        elif line.strip().startswith("Non-2xx"):
+            result["errors"] += int(words[-1])
+    return result
+
+
+def wake_up_stalls(duration_s: float = 5.0, late_ms: float = 10.0) -> dict[str, Any]:
+    """How late this machine wakes a process sleeping 1 ms at a time: the floor under any p99."""
+    stalls: list[float] = []
+    end = time.perf_counter() + duration_s
+    while (t0 := time.perf_counter()) < end:
+        time.sleep(0.001)
+        late = (time.perf_counter() - t0 - 0.001) * 1000
+        if late > late_ms:
+            stalls.append(late)
+    return {
+        "duration_s": duration_s,
+        f"wake_ups_late_over_{late_ms:g}_ms": len(stalls),
+        "max_late_ms": round(max(stalls, default=0.0), 1),
+        "time_lost_share": round(sum(stalls) / 1000 / duration_s, 4),
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--url", help="an existing server (default: start `tubes serve` in a temp dir)")
@@ -179,12 +242,20 @@ def main() -> None:
     parser.add_argument("--clients", type=int, default=100)
     parser.add_argument("--duration", type=float, default=15.0, help="measured seconds")
     parser.add_argument("--warmup", type=float, default=2.0)
-    parser.add_argument("--think-ms", type=float, default=100.0, help="pause between a client's requests")
+    parser.add_argument("--think-ms", type=float, default=0.0, help="pause between a client's requests")
+    parser.add_argument("--repeat", type=int, default=3, help="runs (each after its own warm-up)")
+    parser.add_argument("--client", choices=["auto", "wrk", "asyncio"], default="auto", help="auto: wrk if no pause")
+    parser.add_argument("--status-cache-ttl", type=float, default=None, help="TUBES_STATUS_CACHE_TTL_S of the server")
     parser.add_argument("--worker-concurrency", type=int, default=None, help="embedded worker processes")
     parser.add_argument("--mc-n", type=int, default=200_000, help="Monte Carlo runs of the busy job")
     args = parser.parse_args()
 
-    service = Service(args.worker_concurrency) if args.url is None else None
+    client = args.client
+    if client == "auto":
+        client = "wrk" if args.think_ms == 0 and shutil.which("wrk") else "asyncio"
+    if client == "wrk" and args.think_ms:
+        parser.error("wrk cannot pause between requests: use --client asyncio with --think-ms")
+    service = Service(args.worker_concurrency, args.status_cache_ttl) if args.url is None else None
     url = args.url or service.url  # type: ignore[union-attr]
     key = args.key or (service.key if service else None)
     try:
@@ -198,13 +269,14 @@ def main() -> None:
                 if time.monotonic() > deadline:
                     raise RuntimeError("the busy job never started")
                 time.sleep(0.2)
-        load = run_load(url, job_id, args.clients, args.duration, args.warmup, args.think_ms / 1000)
-        try:  # uvloop (a uvicorn[standard] dependency) halves the client's own CPU per request
-            import uvloop
-
-            result = uvloop.run(load)
-        except ImportError:
-            result = asyncio.run(load)
+        stalls = wake_up_stalls()
+        runs = []
+        for _ in range(args.repeat):
+            if client == "wrk":
+                run_wrk(url, job_id, args.clients, args.warmup)  # warm-up, not recorded
+                runs.append(run_wrk(url, job_id, args.clients, args.duration))
+            else:
+                runs.append(_run_asyncio(url, job_id, args))
         job = http_json("GET", f"{url}/api/v1/jobs/{job_id}")
         if service is not None and key:
             http_json("DELETE", f"{url}/api/v1/jobs/{job_id}", key=key)
@@ -218,16 +290,39 @@ def main() -> None:
                 "endpoint": "GET /api/v1/jobs/{id}",
                 "clients": args.clients,
                 "think_ms": args.think_ms,
+                "client": "wrk, 1 thread" if client == "wrk" else "asyncio (uvloop), 1 process",
                 "duration_s": args.duration,
-                **result,
+                "runs": runs,
+                "p50_ms_median": statistics.median(r["p50_ms"] for r in runs),
+                "p99_ms_median": statistics.median(r["p99_ms"] for r in runs),
+                "p99_ms_worst": max(r["p99_ms"] for r in runs),
+                "rps_median": statistics.median(r["rps"] for r in runs),
+                "errors": sum(r["errors"] for r in runs),
+                "status_cache_ttl_s": args.status_cache_ttl if args.status_cache_ttl is not None else "default",
+                "machine_wake_up_stalls_before_load": stalls,
                 "worker_busy": job["status"] == "running",
                 "busy_job_progress": job["progress"],
                 "server": "tubes serve (uvicorn, 1 process; SQLite store; embedded worker)" if service else url,
-                "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "system": platform.system()},
+                "machine": {
+                    "cpus": os.cpu_count(),
+                    "cpu_model": cpu_model(),
+                    "python": platform.python_version(),
+                    "load_average_1m_at_end": round(os.getloadavg()[0], 2),
+                },
             },
             indent=2,
         )
     )
+
+
+def _run_asyncio(url: str, job_id: str, args: argparse.Namespace) -> dict[str, Any]:
+    load = run_load(url, job_id, args.clients, args.duration, args.warmup, args.think_ms / 1000)
+    try:  # uvloop (a uvicorn[standard] dependency) halves the client's own CPU per request
+        import uvloop
+
+        return uvloop.run(load)
+    except ImportError:
+        return asyncio.run(load)
 
 
 if __name__ == "__main__":
