@@ -1,0 +1,346 @@
+"""The assembly: rings from the union of all boundary candidates, the Monte Carlo comparison, and
+:class:`TubeResult` with its outputs (metrics.json, rings.csv, GeoJSON)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from app.engine.reach.model import FloatArray, Progress, _nominal_track, _to_lonlat
+from app.engine.reach.settings import TubeSettings
+from app.engine.reach.subproblem import SubproblemResult
+from app.engine.tube import Ring, Tube, hull_area_m2, inside_share, ring_from_points
+
+
+@dataclass(frozen=True)
+class AltitudeMetrics:
+    """The comparison of one ring with the Monte Carlo cloud at its altitude.
+
+    Attributes
+    ----------
+    altitude_m : float
+    ring_area_m2 : float
+        Area enclosed by the ring, m^2.
+    mc_inside_share : float
+        Share (0..1) of the Monte Carlo crossings inside the ring; NaN without a cloud.
+    area_over_mc_hull : float
+        Ring area over the area of the cloud's convex hull; NaN without a cloud.
+    mc_hull_area_m2 : float
+    mc_points : int
+        Monte Carlo crossings at this altitude.
+    n_candidates : int
+        Boundary candidates the ring was assembled from.
+    max_radius_m : float
+        Largest distance from O^H to the ring, metres.
+    nominal_east_m, nominal_north_m : float
+        O^H, metres.
+    """
+
+    altitude_m: float
+    ring_area_m2: float
+    mc_inside_share: float
+    area_over_mc_hull: float
+    mc_hull_area_m2: float
+    mc_points: int
+    n_candidates: int
+    max_radius_m: float
+    nominal_east_m: float
+    nominal_north_m: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dictionary; NaN (no Monte Carlo cloud) becomes null."""
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in asdict(self).items()}
+
+
+@dataclass(frozen=True)
+class TubeResult:
+    """The assembled tube with its Monte Carlo comparison.
+
+    Attributes
+    ----------
+    settings : TubeSettings
+    tube : Tube
+        Rings at the job altitudes (increasing altitude), interpolable with ``tube.ring_at``.
+    altitude_metrics : tuple of AltitudeMetrics
+        Same order as ``settings.altitudes_m`` (highest first).
+    nominal_east_m, nominal_north_m, nominal_altitude_m : arrays
+        Nominal trajectory, metres.
+    mc_east_m, mc_north_m : tuple of arrays
+        Monte Carlo crossings per job altitude (same order as ``settings.altitudes_m``).
+    simulations : dict of str to int
+        ``nominal`` (crossings + trajectory), ``seeds`` (the plan's seed design, 0 for a random
+        start), ``subproblems``, ``montecarlo`` (with its nominal), ``total``.
+    evaluations : int
+        Objective evaluations of all subproblems (cache hits included).
+    n_failed : int
+        Evaluations that failed or missed their altitude.
+    subproblem_summary : tuple of dict
+        Per subproblem: index, altitude, frame, quadrant, evaluations, simulations, failures.
+    wall_time_s : float or None
+        Set by :func:`compute_tube`.
+    workers : int or None
+        Processes used by :func:`compute_tube`.
+    """
+
+    settings: TubeSettings
+    tube: Tube
+    altitude_metrics: tuple[AltitudeMetrics, ...]
+    nominal_east_m: FloatArray = field(repr=False)
+    nominal_north_m: FloatArray = field(repr=False)
+    nominal_altitude_m: FloatArray = field(repr=False)
+    mc_east_m: tuple[FloatArray, ...] = field(repr=False)
+    mc_north_m: tuple[FloatArray, ...] = field(repr=False)
+    simulations: dict[str, int] = field(default_factory=dict)
+    evaluations: int = 0
+    n_failed: int = 0
+    subproblem_summary: tuple[dict[str, Any], ...] = field(default=(), repr=False)
+    wall_time_s: float | None = None
+    workers: int | None = None
+
+    def ring(self, altitude_m: float) -> Ring:
+        """The ring at an altitude (a job altitude, or interpolated between them)."""
+        return self.tube.ring_at(altitude_m)
+
+    @property
+    def rings(self) -> dict[float, FloatArray]:
+        """Ring vertices per job altitude (see :meth:`rings_m`)."""
+        return self.rings_m()
+
+    def rings_m(self) -> dict[float, FloatArray]:
+        """Ring vertices per job altitude: (n_angles, 2) east/north arrays in metres, counter-clockwise."""
+        return {r.altitude_m: np.column_stack([r.east_m, r.north_m]) for r in self.tube.rings}
+
+    def metrics(self) -> dict[str, Any]:
+        """The ``metrics.json`` document."""
+        s = self.settings
+        return {
+            "method": "MOEA/D (pymoo, Tchebycheff), 8 quadrant subproblems per altitude, rings from the "
+            "union archive of all subproblems; Monte Carlo target shooting for comparison",
+            "simulations": int(self.simulations.get("total", 0)),
+            "simulations_breakdown": dict(self.simulations),
+            "evaluations": self.evaluations,
+            "cache_hits": self.evaluations - int(self.simulations.get("subproblems", 0)),
+            "n_failed_evaluations": self.n_failed,
+            "budget": s.budget,
+            "budget_note": s.budget_note,
+            "population": s.population,
+            "generations": s.generations,
+            "requested_population": s.requested_population,
+            "requested_generations": s.requested_generations,
+            "n_subproblems": s.n_subproblems,
+            "parameters": list(s.parameters),
+            "seed": s.seed,
+            "mc_n": s.mc_n,
+            "mc_seed": s.mc_seed,
+            "n_angles": s.n_angles,
+            "frames_deg": list(s.frames_deg),
+            "initial": s.initial,
+            "n_seeds": s.n_seeds,
+            "wall_time_s": self.wall_time_s,
+            "workers": self.workers,
+            "settings": s.to_dict(),
+            "altitudes": [m.to_dict() for m in self.altitude_metrics],
+        }
+
+    def _metric(self, altitude_m: float) -> AltitudeMetrics:
+        for m in self.altitude_metrics:
+            if m.altitude_m == altitude_m:
+                return m
+        raise KeyError(altitude_m)
+
+    def rings_csv(self, case: Any) -> str:
+        """``rings.csv``: one row per ring vertex (altitude, angle, east, north, lon, lat, radius)."""
+        lines = ["altitude_m,angle_deg,east_m,north_m,lon_deg,lat_deg,radius_m"]
+        for ring in sorted(self.tube.rings, key=lambda r: -r.altitude_m):
+            lon, lat = _to_lonlat(case, ring.east_m, ring.north_m)
+            for k in range(ring.angles_rad.size):
+                lines.append(
+                    f"{ring.altitude_m:g},{math.degrees(ring.angles_rad[k]):.4f},{ring.east_m[k]:.3f},"
+                    f"{ring.north_m[k]:.3f},{lon[k]:.7f},{lat[k]:.7f},{ring.radius_m[k]:.3f}"
+                )
+        return "\n".join(lines) + "\n"
+
+    def to_geojson(self, case: Any) -> dict[str, Any]:
+        """RFC 7946 FeatureCollection: rings (Polygon), nominal (LineString), Monte Carlo (MultiPoint), landing.
+
+        Rings are counter-clockwise, closed, [lon, lat], all with ``n_angles + 1`` positions on the
+        common angular grid (vertex k at angle 360 k / n_angles degrees from east about O^H).
+        """
+
+        def ll(e: FloatArray, n: FloatArray) -> list[list[float]]:
+            lon, lat = _to_lonlat(case, np.asarray(e, dtype=np.float64), np.asarray(n, dtype=np.float64))
+            return [[round(float(a), 7), round(float(b), 7)] for a, b in zip(lon, lat, strict=True)]
+
+        features: list[dict[str, Any]] = []
+        for h in self.settings.altitudes_m:
+            ring = self.tube.ring_at(h)
+            m = self._metric(h)
+            coords = ll(ring.east_m, ring.north_m)
+            coords.append(coords[0])
+            nominal = ll(np.array([ring.origin_east_m]), np.array([ring.origin_north_m]))[0]
+            props = {"kind": "ring", **m.to_dict(), "nominal_lonlat": nominal, "n_vertices": ring.angles_rad.size}
+            features.append(
+                {"type": "Feature", "geometry": {"type": "Polygon", "coordinates": [coords]}, "properties": props}
+            )
+        e, n, h_m = self.nominal_east_m, self.nominal_north_m, self.nominal_altitude_m
+        step = max(1, math.ceil(len(e) / 500))
+        keep = np.unique(np.r_[np.arange(0, len(e), step), len(e) - 1])
+        features.append(
+            {
+                "type": "Feature",
+                "geometry": {"type": "LineString", "coordinates": ll(e[keep], n[keep])},
+                "properties": {"kind": "nominal", "altitudes_m": [round(float(v), 2) for v in h_m[keep]]},
+            }
+        )
+        for h, me, mn in zip(self.settings.altitudes_m, self.mc_east_m, self.mc_north_m, strict=True):
+            if len(me) == 0:
+                continue
+            features.append(
+                {
+                    "type": "Feature",
+                    "geometry": {"type": "MultiPoint", "coordinates": ll(me, mn)},
+                    "properties": {"kind": "montecarlo", "altitude_m": h, "n": len(me)},
+                }
+            )
+        features.append(
+            {
+                "type": "Feature",
+                "geometry": {"type": "Point", "coordinates": ll(e[-1:], n[-1:])[0]},
+                "properties": {"kind": "landing", "altitude_m": round(float(h_m[-1]), 2)},
+            }
+        )
+        return {"type": "FeatureCollection", "features": features}
+
+
+def _montecarlo(
+    case: Any, settings: TubeSettings, progress: Progress | None
+) -> tuple[list[FloatArray], list[FloatArray], int]:
+    """Monte Carlo crossings per job altitude (independent seed), and the simulations it used."""
+    if settings.mc_n <= 0:
+        empty = [np.zeros(0) for _ in settings.altitudes_m]
+        return empty, list(empty), 0
+    from app.engine.montecarlo import run_montecarlo
+
+    own = getattr(case, "simulate_batch", None)
+    simulate = (lambda c, U, a: own(U, a)) if callable(own) else None
+    mc = run_montecarlo(case, settings.mc_n, list(settings.altitudes_m), settings.mc_seed, progress, simulate=simulate)
+    east = [np.asarray(mc.cloud(h).east_m) for h in settings.altitudes_m]
+    north = [np.asarray(mc.cloud(h).north_m) for h in settings.altitudes_m]
+    return east, north, mc.n + 1
+
+
+def assemble_tube(
+    case: Any, settings: TubeSettings, results: Sequence[SubproblemResult], progress: Progress | None = None
+) -> TubeResult:
+    """Rings from the union of every subproblem's boundary candidates, and the Monte Carlo comparison.
+
+    Parameters
+    ----------
+    case : app.engine.Case or a stand-in map
+    settings : TubeSettings
+        The settings the subproblems were planned with.
+    results : sequence of SubproblemResult
+        All subproblems of the plan, in any order.
+    progress : callable, optional
+        ``progress(fraction, stage)``.
+
+    Raises
+    ------
+    ValueError
+        If results are missing or come from another plan.
+    """
+    if len(results) != settings.n_subproblems:
+        raise ValueError(f"expected {settings.n_subproblems} subproblem results, got {len(results)}")
+    results = sorted(results, key=lambda r: r.subproblem.index)
+    if [r.subproblem.index for r in results] != list(range(settings.n_subproblems)):
+        raise ValueError("subproblem results must cover the plan exactly once")
+    alts = settings.altitudes_m
+    if any(r.subproblem.altitudes_m != alts for r in results):
+        raise ValueError("subproblem results come from a plan with other altitudes")
+    first = results[0].subproblem
+    east = np.vstack([r.candidates_east_m for r in results])
+    north = np.vstack([r.candidates_north_m for r in results])
+    rings: list[Ring] = []
+    for ai, h in enumerate(alts):
+        rings.append(
+            ring_from_points(
+                h,
+                east[:, ai],
+                north[:, ai],
+                first.origins_east_m[ai],
+                first.origins_north_m[ai],
+                n_angles=settings.n_angles,
+                frames_deg=settings.frames_deg,
+            )
+        )
+    tube = Tube.from_rings(rings)
+    if progress is not None:
+        progress(0.05, "rings")
+    nom_e, nom_n, nom_h = _nominal_track(case)
+
+    def mc_progress(f: float, stage: str) -> None:
+        if progress is not None:
+            progress(0.05 + 0.9 * f, stage)
+
+    mc_e, mc_n, mc_sims = _montecarlo(case, settings, mc_progress)
+    metrics: list[AltitudeMetrics] = []
+    for ai, h in enumerate(alts):
+        ring = tube.ring_at(h)
+        hull = hull_area_m2(mc_e[ai], mc_n[ai])
+        area = ring.area_m2
+        metrics.append(
+            AltitudeMetrics(
+                altitude_m=h,
+                ring_area_m2=area,
+                mc_inside_share=inside_share(ring, mc_e[ai], mc_n[ai]),
+                area_over_mc_hull=area / hull if hull > 0 else float("nan"),
+                mc_hull_area_m2=hull,
+                mc_points=len(mc_e[ai]),
+                n_candidates=ring.n_candidates,
+                max_radius_m=float(np.max(ring.radius_m)),
+                nominal_east_m=ring.origin_east_m,
+                nominal_north_m=ring.origin_north_m,
+            )
+        )
+    sub_sims = sum(r.simulations for r in results)
+    seeds = settings.n_seeds
+    sims = {
+        "nominal": 2,
+        "seeds": seeds,
+        "subproblems": sub_sims,
+        "montecarlo": mc_sims,
+        "total": 2 + seeds + sub_sims + mc_sims,
+    }
+    summary = tuple(
+        {
+            "index": r.subproblem.index,
+            "altitude_m": r.subproblem.altitude_m,
+            "frame_deg": r.subproblem.frame_deg,
+            "quadrant": r.subproblem.quadrant,
+            "evaluations": r.evaluations,
+            "simulations": r.simulations,
+            "n_failed": r.n_failed,
+            "n_candidates": len(r.candidates_u),
+        }
+        for r in results
+    )
+    if progress is not None:
+        progress(1.0, "assembled")
+    return TubeResult(
+        settings=settings,
+        tube=tube,
+        altitude_metrics=tuple(metrics),
+        nominal_east_m=nom_e,
+        nominal_north_m=nom_n,
+        nominal_altitude_m=nom_h,
+        mc_east_m=tuple(mc_e),
+        mc_north_m=tuple(mc_n),
+        simulations=sims,
+        evaluations=sum(r.evaluations for r in results),
+        n_failed=sum(r.n_failed for r in results),
+        subproblem_summary=summary,
+    )
