@@ -331,9 +331,11 @@ def ce5() -> Any:
         ({"budget": 500}, "job.budget"),
         ({"n": -1}, "job.n"),
         ({"initial": "sobol"}, "job.initial"),
+        ([["population", 50]], "job"),  # not an object (dict() would have accepted the pairs)
+        ("population=50", "job"),
     ],
 )
-def test_bad_jobs_name_the_field(ce5: Any, job: dict[str, Any], field_name: str) -> None:
+def test_bad_jobs_name_the_field(ce5: Any, job: Any, field_name: str) -> None:
     with pytest.raises(CaseError) as err:
         TubeSettings.from_job(ce5, job)
     assert err.value.field == field_name

@@ -359,9 +359,9 @@ class TubeSettings:
             unknown, ``job.parameters`` empty, ``job.population`` / ``job.generations`` out of range,
             ``job.budget`` too small for the smallest run, ...
         """
-        job = dict(job or {})
-        if not isinstance(job, Mapping):
+        if job is not None and not isinstance(job, Mapping):
             raise CaseError("job", f"must be an object, got {job!r}")
+        job = dict(job or {})
         parameters = _check_parameters(case, job)
         altitudes = _check_altitudes(case, job.get("altitudes_m"), parameters)
         population = _int_field(job, "population", None, *POPULATION_RANGE)
