@@ -7,7 +7,8 @@ information but turns nearly every poll into a dictionary lookup: the same trade
 proxy's micro-cache (nginx ``proxy_cache_valid 200 1s``), inside the process.
 
 The route stays the source of truth: it reads the store, answers, and puts its answer here. The
-middleware serves only fresh entries and passes everything else (unknown ids, a missing or wrong
+middleware serves only cached entries (see :class:`StatusCache` for when a stale one is served)
+and passes everything else (unknown ids, a missing or wrong
 key when reads need one, other methods and paths) to the app unchanged, so errors keep one
 format. Writes made through this process (DELETE) drop their entry at once; a change made
 elsewhere (a worker, another API process) is visible after at most ``ttl_s``.
@@ -20,6 +21,7 @@ import hmac
 import time
 from collections import OrderedDict
 from collections.abc import Awaitable, Callable, MutableMapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 Scope = MutableMapping[str, Any]
@@ -31,45 +33,70 @@ ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
 JSON_HEADERS = [(b"content-type", b"application/json")]
 
 
+@dataclass
+class _Entry:
+    body: bytes | None  # None: dropped by a write (reads started before ``read_at`` are refused)
+    read_at: float  # time.monotonic() when the store read that produced ``body`` started
+    refreshing_since: float | None = None
+
+
 class StatusCache:
     """Serialized job status bodies by job id, each fresh for ``ttl_s`` seconds (0 disables it).
 
-    Bounded (least recently stored entries go first), so a client walking many ids cannot grow it.
-    Not thread-safe by design: it is used from the event loop only (the route is ``async def``).
+    Stale-while-revalidate: when an entry expires, the next poll goes to the store (in a thread,
+    off the event loop) while the polls arriving meanwhile still get the last answer, so a slow
+    read never stalls the loop and a hundred clients never start a hundred reads. A refresh that
+    has not come back after ``max_refresh_s`` lets another poll try. Bounded (least recently
+    stored entries go first), so a client walking many ids cannot grow it. Used from the event
+    loop only, hence no lock.
     """
 
-    def __init__(self, ttl_s: float, max_entries: int = 4096) -> None:
+    def __init__(self, ttl_s: float, max_entries: int = 4096, max_refresh_s: float = 2.0) -> None:
         self.ttl_s = ttl_s
         self.max_entries = max_entries
-        self._entries: OrderedDict[str, tuple[float, bytes]] = OrderedDict()
+        self.max_refresh_s = max_refresh_s
+        self._entries: OrderedDict[str, _Entry] = OrderedDict()
         self.hits = 0
+        self.stale_hits = 0
 
     @property
     def enabled(self) -> bool:
         return self.ttl_s > 0
 
     def get(self, job_id: str) -> bytes | None:
-        """The cached body if it is still fresh, else None."""
+        """The body to answer with, or None: then the caller must read the store and :meth:`put`."""
         entry = self._entries.get(job_id)
-        if entry is None:
+        if entry is None or entry.body is None:
             return None
-        expires_at, body = entry
-        if time.monotonic() >= expires_at:
-            del self._entries[job_id]
-            return None
-        self.hits += 1
-        return body
+        now = time.monotonic()
+        if now < entry.read_at + self.ttl_s:
+            self.hits += 1
+            return entry.body
+        if entry.refreshing_since is not None and now < entry.refreshing_since + self.max_refresh_s:
+            self.stale_hits += 1
+            return entry.body
+        entry.refreshing_since = now  # this caller refreshes it
+        return None
 
-    def put(self, job_id: str, body: bytes) -> None:
+    def put(self, job_id: str, body: bytes, read_at: float) -> None:
+        """Store a body read at ``read_at``; an older read never replaces a newer one."""
         if not self.enabled:
             return
-        self._entries[job_id] = (time.monotonic() + self.ttl_s, body)
+        entry = self._entries.get(job_id)
+        if entry is not None and entry.read_at > read_at:
+            return
+        self._store(job_id, _Entry(body, read_at))
+
+    def invalidate(self, job_id: str) -> None:
+        """Drop the job's answer after a write: the next poll reads the store, and a read that
+        started before now (a poll racing the write) cannot put the old answer back."""
+        self._store(job_id, _Entry(None, time.monotonic()))
+
+    def _store(self, job_id: str, entry: _Entry) -> None:
+        self._entries[job_id] = entry
         self._entries.move_to_end(job_id)
         while len(self._entries) > self.max_entries:
             self._entries.popitem(last=False)
-
-    def invalidate(self, job_id: str) -> None:
-        self._entries.pop(job_id, None)
 
     def __len__(self) -> int:
         return len(self._entries)

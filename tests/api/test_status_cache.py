@@ -30,18 +30,42 @@ def _run_as_worker(client: TestClient, job_id: str, progress: float) -> None:
 
 def test_entries_expire_are_bounded_and_can_be_dropped() -> None:
     cache = StatusCache(ttl_s=0.05, max_entries=2)
-    cache.put("a", b"1")
+    cache.put("a", b"1", time.monotonic())
     assert cache.get("a") == b"1"
     time.sleep(0.06)
-    assert cache.get("a") is None
+    assert cache.get("a") is None  # expired: this caller must read the store
     for key in "abc":
-        cache.put(key, key.encode())
+        cache.put(key, key.encode(), time.monotonic())
     assert len(cache) == 2 and cache.get("a") is None and cache.get("c") == b"c"
     cache.invalidate("c")
     assert cache.get("c") is None
     off = StatusCache(ttl_s=0)
-    off.put("a", b"1")
+    off.put("a", b"1", time.monotonic())
     assert not off.enabled and off.get("a") is None
+
+
+def test_one_poll_refreshes_an_expired_entry_while_the_others_get_the_last_answer() -> None:
+    cache = StatusCache(ttl_s=0.05, max_refresh_s=0.2)
+    cache.put("a", b"old", time.monotonic())
+    time.sleep(0.06)
+    assert cache.get("a") is None  # the refresher
+    assert [cache.get("a") for _ in range(3)] == [b"old"] * 3  # the polls meanwhile
+    assert cache.stale_hits == 3
+    time.sleep(0.21)
+    assert cache.get("a") is None  # the refresh never came back: another poll tries
+    cache.put("a", b"new", time.monotonic())
+    assert cache.get("a") == b"new"
+
+
+def test_an_older_read_never_replaces_a_newer_one() -> None:
+    cache = StatusCache(ttl_s=5.0)
+    slow_read_started = time.monotonic()
+    cache.put("a", b"progress 0.4", time.monotonic())
+    cache.put("a", b"progress 0.3", slow_read_started)  # a read that started earlier, came back later
+    assert cache.get("a") == b"progress 0.4"
+    cache.invalidate("a")  # a cancel went through
+    cache.put("a", b"running", slow_read_started)  # a poll that read before the cancel
+    assert cache.get("a") is None
 
 
 def test_a_poll_within_the_ttl_is_the_cached_answer_and_a_later_one_is_fresh(

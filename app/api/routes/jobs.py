@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import hashlib
 import json
+import time
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Header, HTTPException, Path, Query, Request, Response
+from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse, PlainTextResponse
 
 from app.api import formats
@@ -87,17 +89,18 @@ async def get_job(job_id: JobId, request: Request, _: ReaderDep) -> Response:
 
     The answer may be up to ``TUBES_STATUS_CACHE_TTL_S`` (default 0.25 s) old.
     """
-    # The hot path of every polling client. `async def` with the read done inline: one indexed
-    # primary-key SELECT of small columns takes less time than the two thread-pool hops a sync
-    # route costs. The body is serialized once here and kept for app.api.status_cache, which
-    # answers the next polls of this job without entering FastAPI at all. Nothing awaits between
-    # the read and the put, so a slower, older read can never overwrite a newer one.
+    # The hot path of every polling client. The body is serialized once here and kept for
+    # app.api.status_cache, which answers the next polls of this job without entering FastAPI.
+    # The read runs in a thread: a store read held up by a writer must not stall the event loop
+    # (and with it every other poll); `read_at` keeps a slower, older read from replacing a newer.
     state = request.app.state
-    record = state.store.get_job(job_id, full=False)
+    read_at = time.monotonic()
+    record = await run_in_threadpool(state.store.get_job, job_id, full=False)
     if record is None:
+        state.status_cache.invalidate(job_id)
         raise HTTPException(404, f"no job with id {job_id}")
     body = JobPublic.from_record(record).model_dump_json().encode()
-    state.status_cache.put(job_id, body)
+    state.status_cache.put(job_id, body, read_at)
     return Response(body, media_type="application/json")
 
 
@@ -138,9 +141,10 @@ def get_result(
 
 
 @router.delete("/{job_id}", responses={**_401, **_404, 409: {"model": Message, "description": "already finished"}})
-def cancel_job(job_id: JobId, request: Request, service: ServiceDep, _: WriterDep) -> JobPublic:
+async def cancel_job(job_id: JobId, request: Request, service: ServiceDep, _: WriterDep) -> JobPublic:
     """Cancel a queued or running job (its tasks are revoked and it is marked cancelled)."""
-    record = service.cancel(job_id)
-    # Read-your-writes: the canceller's next poll must not see the cached 'running'.
+    record = await run_in_threadpool(service.cancel, job_id)
+    # Read-your-writes: the canceller's next poll must not see the cached 'running'. Back on the
+    # event loop here, the only thread that touches the cache.
     request.app.state.status_cache.invalidate(job_id)
     return JobPublic.from_record(record)
