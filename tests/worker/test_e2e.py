@@ -6,6 +6,7 @@ subproblems) so that the whole module runs in about two minutes on two cores.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import os
 import signal
@@ -13,6 +14,7 @@ import subprocess
 import sys
 import time
 import xml.etree.ElementTree as ET
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -174,9 +176,11 @@ def _children(pid: int) -> list[int]:
     return out
 
 
-def test_tubes_serve_with_no_settings_runs_jobs(tmp_path: Path, ce5: dict[str, Any]) -> None:
-    """The README's command on a fresh machine: no Redis, no database server, no key configured."""
+@contextlib.contextmanager
+def tubes_serve(tmp_path: Path, **settings: str) -> Iterator[tuple[str, str, subprocess.Popen[bytes], Path]]:
+    """`tubes serve` with no settings but ``settings`` (TUBES_*): yields (url, printed key, process, log)."""
     env = {k: v for k, v in os.environ.items() if k not in ("REDIS_URL", "DATABASE_URL") and not k.startswith("TUBES_")}
+    env.update({f"TUBES_{name.upper()}": value for name, value in settings.items()})
     env["PYTHONUNBUFFERED"] = "1"
     port = free_port()
     tubes = str(Path(sys.executable).with_name("tubes"))
@@ -197,8 +201,16 @@ def test_tubes_serve_with_no_settings_runs_jobs(tmp_path: Path, ce5: dict[str, A
                 pass
             assert time.monotonic() < deadline, log_path.read_text()
             time.sleep(0.3)
-        text = log_path.read_text()
-        key = text.split("Authorization: Bearer ", 1)[1].split()[0]
+        key = log_path.read_text().split("Authorization: Bearer ", 1)[1].split()[0]
+        yield url, key, proc, log_path
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=30)
+
+
+def test_tubes_serve_with_no_settings_runs_jobs(tmp_path: Path, ce5: dict[str, Any]) -> None:
+    """The README's command on a fresh machine: no Redis, no database server, no key configured."""
+    with tubes_serve(tmp_path) as (url, key, proc, log_path):
         assert httpx.get(url + "/api/v1/health").json()["embedded"] is True
         body = {"kind": "simulate", "spec": ce5}
         assert httpx.post(url + "/api/v1/jobs", json=body).status_code == 401  # writes stay protected
@@ -209,13 +221,30 @@ def test_tubes_serve_with_no_settings_runs_jobs(tmp_path: Path, ce5: dict[str, A
         assert (tmp_path / "var" / "tubes.sqlite").exists() and (tmp_path / "var" / "broker.sqlite").exists()
         workers = _children(proc.pid)
         assert workers, "no embedded worker process"
-    finally:
-        proc.send_signal(signal.SIGTERM)
-        proc.wait(timeout=30)
     deadline = time.monotonic() + 30
     while any(Path(f"/proc/{pid}").exists() for pid in workers) and time.monotonic() < deadline:
         time.sleep(0.2)
     assert not any(Path(f"/proc/{pid}").exists() for pid in workers), "the embedded worker outlived the server"
+
+
+def test_embedded_cancel_stops_the_running_task(tmp_path: Path, ce5: dict[str, Any]) -> None:
+    # The embedded broker cannot broadcast a revoke: the task itself must notice the cancel (at
+    # its next progress report or heartbeat) and free its worker slot, the only one here.
+    with tubes_serve(tmp_path, worker_concurrency="1") as (url, key, _, log_path):
+        client = httpx.Client(base_url=url, headers={"Authorization": f"Bearer {key}"}, timeout=30)
+        long_id = submit(client, "montecarlo", spec_with(ce5, n=200_000, seed=1))
+        wait_job(client, long_id, until=("running",), interval_s=0.1, timeout_s=120)
+        assert client.delete(f"/api/v1/jobs/{long_id}").json()["status"] == "cancelled"
+        t0 = time.monotonic()
+        next_id = submit(client, "simulate", ce5)
+        nxt = wait_job(client, next_id, timeout_s=60)
+        freed_s = time.monotonic() - t0
+        assert nxt.job["status"] == "succeeded", (nxt.job, log_path.read_text()[-4000:])
+        # 200,000 runs take minutes on two cores; the slot must be free long before.
+        assert freed_s < 20, f"the cancelled task held the only worker slot for {freed_s:.1f} s"
+        final = client.get(f"/api/v1/jobs/{long_id}").json()
+        assert final["status"] == "cancelled" and final["progress"] < 1.0
+        client.close()
 
 
 def test_tube_survives_a_worker_killed_during_fan_out(make_stack: Any, redis_url: str, ce5: dict[str, Any]) -> None:
