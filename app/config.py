@@ -53,6 +53,9 @@ class Settings(BaseSettings):
         le=10,
         description="GET /jobs/{id} answers may be this old (workers report progress every 0.5 s); 0 disables.",
     )
+    log_status_polls: bool = Field(
+        default=False, description="Also write successful GET /jobs/{id} polls to the access log."
+    )
 
     heartbeat_interval_s: float = Field(default=5.0, gt=0)
     heartbeat_timeout_s: float = Field(default=60.0, gt=0, description="Running job presumed dead after.")

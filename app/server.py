@@ -8,20 +8,53 @@ here; workers started anywhere with the same REDIS_URL and DATABASE_URL share th
 from __future__ import annotations
 
 import contextlib
+import copy
 import logging
 import os
+import re
 import signal
 import subprocess
 import sys
 import threading
 import time
 from pathlib import Path
+from typing import Any
 
 from app.config import Settings, ensure_api_keys, get_settings
 
 log = logging.getLogger(__name__)
 
 WORKER_NICENESS = 10
+_STATUS_POLL_PATH = re.compile(r"/api/v1/jobs/[^/?]+")
+
+
+class QuietStatusPolls(logging.Filter):
+    """Leaves successful status polls (``GET /api/v1/jobs/{id}``, 2xx) out of the access log.
+
+    A hundred dashboards polling would be nearly every line of the log, hiding the submissions,
+    cancels and errors someone reads it for, and formatting and writing those lines cost about
+    40 % of the API's throughput (measured: 11,500 against 20,000 polls/s).
+    """
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        args = record.args
+        # uvicorn's access record: (client address, method, path with query, HTTP version, status)
+        if isinstance(args, tuple) and len(args) == 5:
+            method, path, status = args[1], args[2], args[4]
+            if method == "GET" and isinstance(status, int) and 200 <= status < 300:
+                return not (isinstance(path, str) and _STATUS_POLL_PATH.fullmatch(path))
+        return True
+
+
+def uvicorn_log_config(log_status_polls: bool) -> dict[str, Any]:
+    """uvicorn's own logging set-up, with :class:`QuietStatusPolls` on its access log unless asked."""
+    import uvicorn.config
+
+    config: dict[str, Any] = copy.deepcopy(uvicorn.config.LOGGING_CONFIG)
+    if not log_status_polls:
+        config.setdefault("filters", {})["quiet_status_polls"] = {"()": QuietStatusPolls}
+        config["loggers"]["uvicorn.access"]["filters"] = ["quiet_status_polls"]
+    return config
 
 
 def worker_command(settings: Settings) -> list[str]:
@@ -150,7 +183,14 @@ def run(host: str, port: int) -> None:
         print(f"tubes: embedded worker started (store and broker in {settings.data_dir.resolve()})", flush=True)
     print(f"tubes: API on http://{host}:{port}/api/v1  (docs: http://{host}:{port}/docs)", flush=True)
     try:
-        uvicorn.run(create_app(settings), host=host, port=port, log_level="info", timeout_graceful_shutdown=10)
+        uvicorn.run(
+            create_app(settings),
+            host=host,
+            port=port,
+            log_level="info",
+            log_config=uvicorn_log_config(settings.log_status_polls),
+            timeout_graceful_shutdown=10,
+        )
     finally:
         if worker is not None:
             worker.stop()

@@ -58,3 +58,35 @@ def test_importing_the_service_reads_no_settings(tmp_path: Path) -> None:
     )
     assert res.returncode == 0, res.stderr
     assert not (tmp_path / "var").exists()
+
+
+def test_the_access_log_leaves_out_successful_status_polls_unless_asked() -> None:
+    import logging
+    import logging.config
+
+    from app.server import uvicorn_log_config
+
+    def record(method: str, path: str, status: int) -> logging.LogRecord:
+        # The shape of uvicorn's access record (httptools_impl: client, method, path, version, status).
+        return logging.LogRecord(
+            "uvicorn.access", logging.INFO, __file__, 1, '%s - "%s %s HTTP/%s" %d',
+            ("127.0.0.1:5000", method, path, "1.1", status), None,
+        )  # fmt: skip
+
+    cases = [
+        (record("GET", "/api/v1/jobs/abc", 200), False),
+        (record("GET", "/api/v1/jobs/abc", 404), True),
+        (record("GET", "/api/v1/jobs/abc/result", 200), True),
+        (record("GET", "/api/v1/jobs", 200), True),
+        (record("POST", "/api/v1/jobs", 202), True),
+        (record("DELETE", "/api/v1/jobs/abc", 200), True),
+    ]
+    logger = logging.getLogger("uvicorn.access")
+    try:
+        logging.config.dictConfig(uvicorn_log_config(log_status_polls=False))
+        assert [logger.filter(r) for r, _ in cases] == [kept for _, kept in cases]
+        logger.filters.clear()  # dictConfig adds filters, never removes them (one call per server)
+        logging.config.dictConfig(uvicorn_log_config(log_status_polls=True))
+        assert all(logger.filter(r) for r, _ in cases)
+    finally:
+        logger.filters.clear()

@@ -218,6 +218,12 @@ def test_tubes_serve_with_no_settings_runs_jobs(tmp_path: Path, ce5: dict[str, A
             job_id = submit(client, "simulate", ce5)
             done = wait_job(client, job_id, timeout_s=120)
             assert done.job["status"] == "succeeded", (done.job, log_path.read_text()[-4000:])
+            assert client.get("/api/v1/jobs/no-such-job").status_code == 404
+        # The access log keeps writes and errors but not the successful polls (QuietStatusPolls).
+        log_text = log_path.read_text()
+        assert '"POST /api/v1/jobs HTTP/1.1" 202' in log_text
+        assert '"GET /api/v1/jobs/no-such-job HTTP/1.1" 404' in log_text
+        assert f'"GET /api/v1/jobs/{job_id} HTTP/1.1" 200' not in log_text and len(done.statuses) >= 1
         assert (tmp_path / "var" / "tubes.sqlite").exists() and (tmp_path / "var" / "broker.sqlite").exists()
         workers = _children(proc.pid)
         assert workers, "no embedded worker process"
