@@ -65,7 +65,10 @@ def celery_config(settings: Settings) -> dict[str, Any]:
         "accept_content": ["json"],
         "result_expires": 24 * 3600,
         "broker_connection_retry_on_startup": True,
-        "worker_cancel_long_running_tasks_on_connection_loss": True,
+        # Celery would terminate a running acks_late task when the broker connection drops (its
+        # message may come back). Here a second delivery is harmless (JobStore.claim refuses a job
+        # with a live heartbeat), while terminating throws away up to hours of a tube: keep going.
+        "worker_cancel_long_running_tasks_on_connection_loss": False,
         "worker_send_task_events": False,
         "task_send_sent_event": False,
         "worker_hijack_root_logger": False,
