@@ -125,3 +125,31 @@ def test_a_running_job_finishes_across_a_broker_restart(
         assert res.status_code == 202, res.text
         after = wait_job(client, res.json()["id"], timeout_s=120)
         assert after.job["status"] == "succeeded", (after.job, stack.logs())
+
+
+def test_a_fanned_out_tube_finishes_across_a_broker_restart(
+    own_redis: RedisServer, make_stack: Any, ce5: dict[str, Any]
+) -> None:
+    # One worker slot: while it solves one part, the other seven wait in Redis and are lost with
+    # it, and so is the chord's counter. The store's part table brings all of them back.
+    stack: Stack = make_stack(None, own_redis.url, TUBES_REDISPATCH_QUEUED_AFTER_S="2")
+    stack.start_worker(concurrency=1)
+    stack.start_api()
+    with stack.client() as client:
+        spec = {**ce5, "job": {"altitudes_m": [3000], "population": 10, "generations": 3, "n": 30, "seed": 5}}
+        res = client.post("/api/v1/jobs", json={"kind": "tube", "spec": spec})
+        assert res.status_code == 202, res.text
+        job_id = res.json()["id"]
+        wait_job(client, job_id, until=("succeeded", "failed"), stop=lambda j: j["stage"].startswith("subproblems"))
+        own_redis.kill()
+        time.sleep(1.0)
+        own_redis.start()
+        done = wait_job(client, job_id, timeout_s=240)
+        assert done.job["status"] == "succeeded", (done.job, stack.logs())
+        assert done.job["attempts"] == 1, stack.logs()  # the parts were re-sent, the job was not re-run
+        ring = next(
+            f
+            for f in client.get(f"/api/v1/jobs/{job_id}/result").json()["features"]
+            if f["properties"].get("kind") == "ring"
+        )
+        assert ring["properties"]["altitude_m"] == 3000
