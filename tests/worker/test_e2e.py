@@ -177,7 +177,9 @@ def _children(pid: int) -> list[int]:
 
 
 @contextlib.contextmanager
-def tubes_serve(tmp_path: Path, **settings: str) -> Iterator[tuple[str, str, subprocess.Popen[bytes], Path]]:
+def tubes_serve(
+    tmp_path: Path, stop_signal: int = signal.SIGTERM, **settings: str
+) -> Iterator[tuple[str, str, subprocess.Popen[bytes], Path]]:
     """`tubes serve` with no settings but ``settings`` (TUBES_*): yields (url, printed key, process, log)."""
     env = {k: v for k, v in os.environ.items() if k not in ("REDIS_URL", "DATABASE_URL") and not k.startswith("TUBES_")}
     env.update({f"TUBES_{name.upper()}": value for name, value in settings.items()})
@@ -204,7 +206,7 @@ def tubes_serve(tmp_path: Path, **settings: str) -> Iterator[tuple[str, str, sub
         key = log_path.read_text().split("Authorization: Bearer ", 1)[1].split()[0]
         yield url, key, proc, log_path
     finally:
-        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(stop_signal)
         proc.wait(timeout=30)
 
 
@@ -250,6 +252,25 @@ def test_embedded_cancel_stops_the_running_task(tmp_path: Path, ce5: dict[str, A
         assert freed_s < 20, f"the cancelled task held the only worker slot for {freed_s:.1f} s"
         final = client.get(f"/api/v1/jobs/{long_id}").json()
         assert final["status"] == "cancelled" and final["progress"] < 1.0
+        client.close()
+
+
+def test_a_job_running_when_tubes_serve_stops_finishes_after_the_restart(tmp_path: Path, ce5: dict[str, Any]) -> None:
+    # The server is killed (a crash, or the machine going down): its embedded worker dies with it
+    # (parent-death signal, see app.server), the SQLite broker's delivered message is pruned at the
+    # next start, so only the store can bring the job back.
+    fast = {"heartbeat_timeout_s": "3", "sweep_interval_s": "0.5", "worker_concurrency": "1"}
+    with tubes_serve(tmp_path, signal.SIGKILL, **fast) as (url, key, _, log_path):
+        client = httpx.Client(base_url=url, headers={"Authorization": f"Bearer {key}"}, timeout=30)
+        job_id = submit(client, "montecarlo", spec_with(ce5, n=4000, seed=2, altitudes_m=[3000]))
+        wait_job(client, job_id, until=("succeeded", "failed"), interval_s=0.1, stop=lambda j: j["progress"] > 0.05)
+        client.close()
+    with tubes_serve(tmp_path, **fast) as (url, key, _, log_path):
+        client = httpx.Client(base_url=url, headers={"Authorization": f"Bearer {key}"}, timeout=30)
+        done = wait_job(client, job_id, timeout_s=180)
+        assert done.job["status"] == "succeeded", (done.job, log_path.read_text()[-4000:])
+        assert done.job["attempts"] == 2  # run once before the stop, once after
+        assert_monotone(done.progress)
         client.close()
 
 
