@@ -17,16 +17,6 @@ import time
 
 from machine import cpu_model
 
-PAPER_SIX = (
-    "wind_direction_deg",
-    "wind_speed_pct",
-    "density_pct",
-    "deployment_altitude_m",
-    "drag_area_m2",
-    "east_offset_m",
-)
-
-
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
@@ -37,6 +27,7 @@ def main() -> None:
     import numba
 
     from app.engine import load_case, simulate_batch
+    from app.engine.reach import PAPER_PARAMETERS as PAPER_SIX
     from app.engine.sensitivity import LANDING_OUTPUT, run_sobol
 
     case = load_case("ce5")
