@@ -317,9 +317,27 @@ class JobService:
         )
         for job_id, idx, task_id in parts:
             self._resend_part(job_id, idx, task_id)
-        if sent or parts:
-            log.info("sweeper re-sent jobs %s and parts %s", sent, [(j, i) for j, i, _ in parts])
+        unassembled = self.store.sweep_unassembled(stale_after_s=self.settings.heartbeat_timeout_s)
+        for job_id in unassembled:
+            self._resend_assembly(job_id)
+        if sent or parts or unassembled:
+            log.info(
+                "sweeper re-sent jobs %s, parts %s and assemblies %s",
+                sent, [(j, i) for j, i, _ in parts], unassembled,
+            )  # fmt: skip
         return sent
+
+    def _resend_assembly(self, job_id: str) -> None:
+        try:
+            self.celery.send_task(
+                TASK_TUBE_ASSEMBLE,
+                args=[None, job_id],  # the chord callback's signature: (parts' results, job id)
+                queue=self.settings.queue,
+                retry=True,
+                retry_policy={"max_retries": 2, "interval_start": 0, "interval_step": 0.5, "interval_max": 1},
+            )
+        except Exception as exc:  # the next sweep tries again after heartbeat_timeout_s
+            log.warning("could not re-send the assembly of job %s: %s", job_id, exc)
 
     def _resend_part(self, job_id: str, idx: int, task_id: str | None) -> None:
         # Same task id as the chord member it replaces: a result backend that polls the chord

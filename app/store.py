@@ -449,22 +449,15 @@ class JobStore:
         A running job with a stale heartbeat goes back to queued (or is failed if it has used its
         attempts); a job queued for too long is only re-sent. Both lists are ids the caller must
         dispatch again; a duplicate message is harmless because :meth:`claim` lets one runner win.
-        A job whose parts are out (stage ``subproblems``) is alive while any part is pending or
-        running; its parts are swept by :meth:`sweep_parts`.
+        A fanned-out job (stage ``subproblems``) is never re-queued here: its parts are swept by
+        :meth:`sweep_parts`, and once they are all done a lost assembly by :meth:`sweep_unassembled`.
         """
         now = utcnow()
         stale_before = now - timedelta(seconds=stale_after_s)
-        parts_out = (
-            select(JobPartRow.idx)
-            .where(JobPartRow.job_id == JobRow.id, JobPartRow.status.in_(("pending", "running")))
-            .exists()
-        )
         with self._session() as session:
             dead = session.execute(
                 select(JobRow.id, JobRow.attempts).where(
-                    JobRow.status == "running",
-                    JobRow.heartbeat_at < stale_before,
-                    ~((JobRow.stage == FANOUT_STAGE) & parts_out),
+                    JobRow.status == "running", JobRow.heartbeat_at < stale_before, JobRow.stage != FANOUT_STAGE
                 )
             ).all()
             lost = list(
@@ -486,6 +479,35 @@ class JobStore:
             elif self._update(job_id, stale, status="queued", stage="requeued", worker=None):
                 requeued.append(job_id)
         return requeued, lost
+
+    def sweep_unassembled(self, *, stale_after_s: float) -> list[str]:
+        """Fanned-out jobs whose parts are all done but whose assembly has not started.
+
+        Its message was lost (a broker that restarted empty), or the chord never fired because the
+        broker lost its counter. The caller sends the assembly again; the job keeps its attempts
+        (re-queueing it would plan the tube again for nothing). The heartbeat is moved on, so the
+        next send comes ``stale_after_s`` later at the earliest and two sweepers do not both send.
+        """
+        now = utcnow()
+        stale_before = now - timedelta(seconds=stale_after_s)
+        parts_out = (
+            select(JobPartRow.idx)
+            .where(JobPartRow.job_id == JobRow.id, JobPartRow.status.in_(("pending", "running")))
+            .exists()
+        )
+        with self._session() as session:
+            candidates = list(
+                session.execute(
+                    select(JobRow.id).where(
+                        JobRow.status == "running",
+                        JobRow.stage == FANOUT_STAGE,
+                        JobRow.heartbeat_at < stale_before,
+                        ~parts_out,
+                    )
+                ).scalars()
+            )
+        stale = [JobRow.status == "running", JobRow.stage == FANOUT_STAGE, JobRow.heartbeat_at < stale_before]
+        return [job_id for job_id in candidates if self._update(job_id, stale, heartbeat_at=now)]
 
     def sweep_parts(
         self, *, stale_after_s: float, max_attempts: int, redispatch_after_s: float

@@ -192,7 +192,15 @@ def test_a_fanned_out_job_is_alive_while_its_parts_are(store: JobStore) -> None:
     for idx in (0, 1):
         store.claim_part(job_id, idx, stale_after_s=10)
         store.save_part(job_id, idx, [])
-    age_heartbeat(store, job_id, 30)  # all parts done but nobody assembles: the job is dead
+    age_heartbeat(store, job_id, 30)  # all parts done but nobody assembles: the assembly was lost
+    assert store.sweep(stale_after_s=10, max_attempts=3, redispatch_after_s=600) == ([], [])
+    assert store.sweep_unassembled(stale_after_s=10) == [job_id]  # send the assembly again...
+    assert store.sweep_unassembled(stale_after_s=10) == []  # ...once per heartbeat timeout
+    job = store.get_job(job_id, full=False)
+    assert job is not None and job.status == "running" and job.attempts == 1
+    assert store.claim_assembly(job_id)
+    age_heartbeat(store, job_id, 30)  # the assembling worker died: that is a dead job again
+    assert store.sweep_unassembled(stale_after_s=10) == []
     requeued, _ = store.sweep(stale_after_s=10, max_attempts=3, redispatch_after_s=600)
     assert requeued == [job_id]
 
