@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import hashlib
 import hmac
+from collections.abc import Sequence
 from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request, status
@@ -46,6 +47,13 @@ def key_fingerprint(key: str) -> str:
     return hashlib.sha256(key.encode()).hexdigest()[:16]
 
 
+def key_matches(key: str, digests: Sequence[bytes]) -> bool:
+    """Whether ``key`` is one of the keys whose SHA-256 ``digests`` are given."""
+    given = hashlib.sha256(key.encode()).digest()
+    # Compare digests: constant time whatever the length of what was sent.
+    return any(hmac.compare_digest(given, k) for k in digests)
+
+
 def _check_key(request: Request, credentials: HTTPAuthorizationCredentials | None) -> str:
     if credentials is None or credentials.scheme.lower() != "bearer" or not credentials.credentials:
         raise HTTPException(
@@ -53,10 +61,7 @@ def _check_key(request: Request, credentials: HTTPAuthorizationCredentials | Non
             "missing API key: send 'Authorization: Bearer <key>'",
             headers={"WWW-Authenticate": "Bearer"},
         )
-    given = hashlib.sha256(credentials.credentials.encode()).digest()
-    # Compare digests: constant time whatever the length of what was sent.
-    known: list[bytes] = request.app.state.api_key_digests
-    if not any(hmac.compare_digest(given, k) for k in known):
+    if not key_matches(credentials.credentials, request.app.state.api_key_digests):
         raise HTTPException(
             status.HTTP_401_UNAUTHORIZED,
             "invalid API key",

@@ -16,13 +16,13 @@ elsewhere (a worker, another API process) is visible after at most ``ttl_s``.
 
 from __future__ import annotations
 
-import hashlib
-import hmac
 import time
 from collections import OrderedDict
 from collections.abc import Awaitable, Callable, MutableMapping, Sequence
 from dataclasses import dataclass
 from typing import Any
+
+from app.api.deps import key_matches
 
 Scope = MutableMapping[str, Any]
 Message = MutableMapping[str, Any]
@@ -152,6 +152,5 @@ class StatusCacheMiddleware:
                 scheme, _, token = value.decode("latin-1").partition(" ")
                 if scheme.lower() != "bearer" or not token.strip():
                     return False
-                given = hashlib.sha256(token.strip().encode()).digest()
-                return any(hmac.compare_digest(given, k) for k in self.key_digests)
+                return key_matches(token.strip(), self.key_digests)
         return False

@@ -11,6 +11,7 @@ from datetime import timedelta
 from pathlib import Path
 
 import pytest
+from api_support import age_heartbeat
 from sqlalchemy import update
 from sqlalchemy.exc import OperationalError
 
@@ -35,13 +36,6 @@ def new_job(store: JobStore, kind: str = "simulate", **kwargs: object) -> str:
     record, created = store.create_job(job_id, kind, {"name": "x"}, **kwargs)  # type: ignore[arg-type]
     assert created and record.status == "queued"
     return job_id
-
-
-def age_heartbeat(store: JobStore, job_id: str, seconds: float) -> None:
-    with store.engine.begin() as conn:
-        conn.execute(
-            update(JobRow).where(JobRow.id == job_id).values(heartbeat_at=utcnow() - timedelta(seconds=seconds))
-        )
 
 
 def test_exactly_one_of_many_claimers_wins(store: JobStore) -> None:

@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import uuid
-from datetime import timedelta
 from typing import Any
 
+from api_support import age_heartbeat
 from fastapi.testclient import TestClient
-from sqlalchemy import update
 
 from app.jobs import TASK_RUN_JOB, TASK_TUBE_ASSEMBLE, JobService
-from app.store import FANOUT_STAGE, JobRow, utcnow
+from app.store import FANOUT_STAGE
 
 
 def _drain(service: JobService) -> list[tuple[str, list[Any]]]:
@@ -31,12 +30,6 @@ def _drain(service: JobService) -> list[tuple[str, list[Any]]]:
     return out
 
 
-def _age(service: JobService, job_id: str, seconds: float) -> None:
-    with service.store.engine.begin() as conn:
-        aged = utcnow() - timedelta(seconds=seconds)
-        conn.execute(update(JobRow).where(JobRow.id == job_id).values(heartbeat_at=aged))
-
-
 def test_a_lost_assembly_is_sent_again_without_rerunning_the_job(client: TestClient) -> None:
     service: JobService = client.app.state.service  # type: ignore[attr-defined]
     store = service.store
@@ -52,7 +45,7 @@ def test_a_lost_assembly_is_sent_again_without_rerunning_the_job(client: TestCli
         store.save_part(job_id, idx, [])
     assert _drain(service) == []
 
-    _age(service, job_id, stale_s)  # all parts done, and nobody has assembled for a heartbeat timeout
+    age_heartbeat(service.store, job_id, stale_s)  # all parts done, and nobody has assembled for a heartbeat timeout
     service.sweep_once()
     assert _drain(service) == [(TASK_TUBE_ASSEMBLE, [None, job_id])]
     job = store.get_job(job_id, full=False)
@@ -66,7 +59,7 @@ def test_a_job_whose_worker_died_is_sent_again(client: TestClient) -> None:
     job_id = str(uuid.uuid4())
     service.store.create_job(job_id, "simulate", {"name": "x"})
     assert service.store.claim(job_id, "w", stale_after_s=60, max_attempts=3) is not None
-    _age(service, job_id, service.settings.heartbeat_timeout_s + 5)
+    age_heartbeat(service.store, job_id, service.settings.heartbeat_timeout_s + 5)
     assert service.sweep_once() == [job_id]
     assert _drain(service) == [(TASK_RUN_JOB, [job_id])]
     job = service.store.get_job(job_id, full=False)

@@ -97,7 +97,6 @@ async def get_job(job_id: JobId, request: Request, _: ReaderDep) -> Response:
     read_at = time.monotonic()
     record = await run_in_threadpool(state.store.get_job, job_id, full=False)
     if record is None:
-        state.status_cache.invalidate(job_id)
         raise HTTPException(404, f"no job with id {job_id}")
     body = JobPublic.from_record(record).model_dump_json().encode()
     state.status_cache.put(job_id, body, read_at)
