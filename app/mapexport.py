@@ -31,7 +31,10 @@ ALTITUDE_PALETTE: tuple[str, ...] = ("#440154", "#3b528b", "#21918c", "#5ec962",
 
 DEFAULT_ATTRIBUTION = "&copy; OpenStreetMap contributors"
 
-_EXTERNAL_ASSET = re.compile(r"""<(?:script|link)\b[^>]*\b(?:src|href)\s*=\s*["']?(?:https?:)?//""", re.I)
+# A script, stylesheet or image tag, or a CSS url(), that would fetch from the network.
+_EXTERNAL_ASSET = re.compile(
+    r"""<(?:script|link|img)\b[^>]*\b(?:src|href)\s*=\s*["']?(?:https?:)?//|url\(\s*["']?(?:https?:)?//""", re.I
+)
 
 
 @functools.cache
@@ -188,6 +191,9 @@ def build_map_html(
     # and inline Leaflet itself below, so the page works offline.
     fmap.default_js = []
     fmap.default_css = []
+    # folium >= 1.0 inlines a glyphicons stylesheet (for Awesome Markers, which we do not use) whose
+    # @font-face URLs point at a CDN; an empty sheet keeps the page free of outside references.
+    fmap.glyphicons_css = ""
     leaflet_js, leaflet_css, grid_js = _leaflet_assets()
     root = fmap.get_root()
     assert isinstance(root, Figure)  # a folium Map's root is always its Figure
@@ -278,5 +284,5 @@ def build_map_html(
 
     page = root.render()
     if _EXTERNAL_ASSET.search(page):
-        raise RuntimeError("standalone map would load a script or stylesheet from the network")
+        raise RuntimeError("standalone map would load a script, stylesheet, image or font from the network")
     return page
