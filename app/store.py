@@ -8,7 +8,9 @@ several machines and the sweeper can race without a lock service: whoever loses 
 
 from __future__ import annotations
 
+import functools
 import logging
+import re
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -37,14 +39,39 @@ from sqlalchemy import (
     update,
 )
 from sqlalchemy.engine import Engine
-from sqlalchemy.exc import IntegrityError, OperationalError, ProgrammingError
+from sqlalchemy.exc import (
+    DBAPIError,
+    DisconnectionError,
+    IntegrityError,
+    InterfaceError,
+    OperationalError,
+    ProgrammingError,
+)
+from sqlalchemy.exc import TimeoutError as PoolTimeoutError
 from sqlalchemy.orm import DeclarativeBase, Mapped, Session, mapped_column, sessionmaker
+from sqlalchemy.pool import NullPool
 
 log = logging.getLogger(__name__)
 
 STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
 ACTIVE = ("queued", "running")
 FINAL = ("succeeded", "failed", "cancelled")
+DEFAULT_TEAM = "default"
+"""The team of bare API keys, and of jobs stored before jobs had teams."""
+
+_JOB_ID = re.compile(r"[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}")
+
+
+def is_job_id(value: str) -> bool:
+    """Whether ``value`` has the shape of the ids this service hands out (a lower-case UUID)."""
+    return _JOB_ID.fullmatch(value) is not None
+
+
+def is_outage(exc: BaseException) -> bool:
+    """Whether a store error means the database is unreachable or busy (worth retrying), not a bug."""
+    if isinstance(exc, OperationalError | InterfaceError | DisconnectionError | PoolTimeoutError):
+        return True
+    return isinstance(exc, DBAPIError) and bool(exc.connection_invalidated)
 
 
 def utcnow() -> datetime:
@@ -101,6 +128,17 @@ class JobRow(Base):
     started_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
     heartbeat_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
     finished_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+    # Columns added after the first release: nullable, added to old databases by create_schema.
+    team: Mapped[str | None] = mapped_column(String(64), index=True)
+    version: Mapped[int | None] = mapped_column(Integer, default=0)
+    """Bumped by every change a client can see (not by heartbeats): the server-sent event id."""
+    updated_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+    progress_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+    """When progress last rose: with ``start_progress`` and ``started_at`` the ETA's rate."""
+    start_progress: Mapped[float | None] = mapped_column(Float)
+    received_by: Mapped[str | None] = mapped_column(String(200))
+    """The worker instance whose consumer took the job's message (see :class:`WorkerRow`)."""
+    received_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
 
 
 class JobPartRow(Base):
@@ -124,6 +162,24 @@ class JobPartRow(Base):
     dispatched_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
     heartbeat_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
     updated_at: Mapped[datetime] = mapped_column(UTCDateTime)
+    received_by: Mapped[str | None] = mapped_column(String(200))
+    received_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+
+
+class WorkerRow(Base):
+    """One running Celery worker (main process), alive while its heartbeat is fresh.
+
+    Keyed by an instance id made at start, not by hostname: a worker restarted under the same
+    name is a new instance, and what its predecessor had received is lost with it.
+    """
+
+    __tablename__ = "tubes_workers"
+
+    instance: Mapped[str] = mapped_column(String(200), primary_key=True)
+    hostname: Mapped[str] = mapped_column(String(200))
+    pid: Mapped[int] = mapped_column(Integer)
+    started_at: Mapped[datetime] = mapped_column(UTCDateTime)
+    heartbeat_at: Mapped[datetime] = mapped_column(UTCDateTime, index=True)
 
 
 FANOUT_STAGE = "subproblems"
@@ -155,6 +211,12 @@ class JobRecord:
     task_ids: list[str] = field(default_factory=list)
     idempotency_key: str | None = None
     request_hash: str | None = None
+    team: str | None = None
+    version: int = 0
+    updated_at: datetime | None = None
+    progress_at: datetime | None = None
+    start_progress: float | None = None
+    received_by: str | None = None
     spec: dict[str, Any] | None = None
     result: dict[str, Any] | None = None
     summary: dict[str, Any] | None = None
@@ -163,14 +225,23 @@ class JobRecord:
 _LIGHT_FIELDS = (
     "id", "kind", "status", "stage", "progress", "attempts", "created_at", "worker", "budget",
     "simulations_used", "error", "has_result", "dispatched_at", "started_at", "heartbeat_at",
-    "finished_at", "idempotency_key", "request_hash",
+    "finished_at", "idempotency_key", "request_hash", "team", "version", "updated_at", "progress_at",
+    "start_progress", "received_by",
 )  # fmt: skip
 _LIGHT_COLUMNS = (*(getattr(JobRow, name) for name in _LIGHT_FIELDS), JobRow.task_ids)
 
 
 def _record_from_light(row: Sequence[Any]) -> JobRecord:
     values = dict(zip(_LIGHT_FIELDS, row, strict=False))
+    values["version"] = values["version"] or 0
     return JobRecord(**values, task_ids=list(row[len(_LIGHT_FIELDS)] or []))
+
+
+def team_filter(team: str) -> Any:
+    """The SQL condition "job belongs to ``team``" (jobs stored before teams belong to the default one)."""
+    if team == DEFAULT_TEAM:
+        return (JobRow.team == team) | JobRow.team.is_(None)
+    return JobRow.team == team
 
 
 class IdempotencyConflictError(Exception):
@@ -191,28 +262,74 @@ def _sqlite_pragmas(dbapi_connection: Any, _record: Any) -> None:
     cursor.close()
 
 
-def make_engine(url: str) -> Engine:
-    """An engine for the store URL, with the SQLite settings that make it safe for several processes."""
+def make_engine(url: str, *, pooled: bool = True) -> Engine:
+    """An engine for the store URL, with the SQLite settings that make it safe for several processes.
+
+    ``pooled=False`` opens a connection per use: for a process that forks while it may hold one.
+    """
+    pool: dict[str, Any] = {} if pooled else {"poolclass": NullPool}
     if url.startswith("sqlite"):
         path = url.split("///", 1)[-1]
         if path and path != ":memory:":
             from pathlib import Path
 
             Path(path).parent.mkdir(parents=True, exist_ok=True)
-        engine = create_engine(url, connect_args={"timeout": 30, "check_same_thread": False})
+        engine = create_engine(url, connect_args={"timeout": 30, "check_same_thread": False}, **pool)
         event.listen(engine, "connect", _sqlite_pragmas)
         return engine
-    return create_engine(url, pool_pre_ping=True, pool_size=10, max_overflow=20)
+    connect_args = {"connect_timeout": 5} if url.startswith("postgresql") else {}
+    if pooled:
+        pool = {"pool_pre_ping": True, "pool_size": 10, "max_overflow": 20, "pool_timeout": 10}
+    return create_engine(url, connect_args=connect_args, **pool)
+
+
+# Columns added after the first release, which create_schema adds to an older database.
+_ADDED_COLUMNS: dict[str, tuple[str, ...]] = {
+    "tubes_jobs": ("team", "version", "updated_at", "progress_at", "start_progress", "received_by", "received_at"),
+    "tubes_job_parts": ("received_by", "received_at"),
+}
+# What a worker calls: with ``outage_retry_s`` these wait for a database that is down (see JobStore).
+_PATIENT_METHODS = (
+    "claim", "heartbeat", "status", "report_progress", "succeed", "fail", "get_job", "get_spec",
+    "init_parts", "parts_not_done", "set_part_tasks", "add_task_ids", "claim_part", "part_results",
+    "part_count", "report_part_progress", "save_part", "claim_assembly",
+)  # fmt: skip
+
+
+def _patient(method: Any, retry_s: float) -> Any:
+    @functools.wraps(method)
+    def call(*args: Any, **kwargs: Any) -> Any:
+        deadline = time.monotonic() + retry_s
+        pause_s = 0.25
+        while True:
+            try:
+                return method(*args, **kwargs)
+            except Exception as exc:
+                if not is_outage(exc) or time.monotonic() + pause_s > deadline:
+                    raise
+                log.warning("job store unavailable in %s (%s); retrying in %.2g s", method.__name__,
+                            type(exc).__name__, pause_s)  # fmt: skip
+                time.sleep(pause_s)
+                pause_s = min(pause_s * 2, 5.0)
+
+    return call
 
 
 class JobStore:
     """All reads and writes of job state. Methods are short transactions; no ORM objects leak out."""
 
-    def __init__(self, url: str) -> None:
+    def __init__(self, url: str, *, outage_retry_s: float = 0.0, pooled: bool = True) -> None:
+        """``outage_retry_s`` > 0: the worker's calls wait that long for a database that is down
+        (with back-off) instead of failing at once. A worker has nothing else to do meanwhile, and
+        a failed claim or result write would otherwise cost the job; the API answers 503 instead.
+        """
         self.url = url
-        self.engine = make_engine(url)
+        self.engine = make_engine(url, pooled=pooled)
         self._sessions = sessionmaker(self.engine, expire_on_commit=False)
         self._light_by_id = select(*_LIGHT_COLUMNS).where(JobRow.id == bindparam("job_id"))
+        if outage_retry_s > 0:
+            for name in _PATIENT_METHODS:
+                setattr(self, name, _patient(getattr(self, name), outage_retry_s))
 
     # -- plumbing ---------------------------------------------------------------------------------
     @contextmanager
@@ -232,6 +349,7 @@ class JobStore:
         while True:
             try:
                 Base.metadata.create_all(self.engine)
+                self._add_missing_columns()
                 return
             except (IntegrityError, ProgrammingError):
                 # Two processes creating the same table at once: the loser retries and finds it.
@@ -245,6 +363,27 @@ class JobStore:
                     raise
                 log.warning("job store not ready (%s); retrying", str(exc.orig).strip().splitlines()[0][:200])
                 time.sleep(1.0)
+
+    def _add_missing_columns(self) -> None:
+        """Bring a database made by an older release up to date: add the columns it lacks.
+
+        Idempotent; two processes doing it at once make one fail with a duplicate column, which
+        create_schema's retry loop absorbs.
+        """
+        from sqlalchemy import inspect
+
+        inspector = inspect(self.engine)
+        for table_name, names in _ADDED_COLUMNS.items():
+            have = {c["name"] for c in inspector.get_columns(table_name)}
+            table = Base.metadata.tables[table_name]
+            for name in names:
+                if name not in have:
+                    column_type = table.c[name].type.compile(self.engine.dialect)
+                    with self.engine.begin() as conn:
+                        conn.execute(text(f"ALTER TABLE {table_name} ADD COLUMN {name} {column_type}"))
+                    log.info("job store: added column %s.%s", table_name, name)
+        with self.engine.begin() as conn:
+            conn.execute(text("CREATE INDEX IF NOT EXISTS ix_tubes_jobs_team ON tubes_jobs (team)"))
 
     def dispose(self) -> None:
         self.engine.dispose()
@@ -263,10 +402,11 @@ class JobStore:
         *,
         budget: int | None = None,
         owner: str | None = None,
+        team: str = DEFAULT_TEAM,
         idempotency_key: str | None = None,
         request_hash: str | None = None,
     ) -> tuple[JobRecord, bool]:
-        """Insert a queued job; with an idempotency key already used by this owner, return that job.
+        """Insert a queued job of ``team``; with an idempotency key already used by this owner, return that job.
 
         Returns the record and whether it was created now.
         """
@@ -274,10 +414,11 @@ class JobStore:
             existing = self._find_idempotent(owner, idempotency_key)
             if existing is not None:
                 return self._check_same_request(existing, request_hash), False
+        now = utcnow()
         row = JobRow(
             id=job_id, kind=kind, status="queued", stage="queued", progress=0.0, attempts=0,
-            spec=spec, budget=budget, owner=owner, idempotency_key=idempotency_key,
-            request_hash=request_hash, has_result=False, created_at=utcnow(),
+            spec=spec, budget=budget, owner=owner, team=team, idempotency_key=idempotency_key,
+            request_hash=request_hash, has_result=False, created_at=now, version=1, updated_at=now,
         )  # fmt: skip
         try:
             with self._session() as session:
@@ -326,10 +467,18 @@ class JobStore:
             return session.execute(select(JobRow.spec).where(JobRow.id == job_id)).scalar_one_or_none()
 
     def list_jobs(
-        self, *, status: str | None = None, kind: str | None = None, limit: int = 50, offset: int = 0
+        self,
+        *,
+        status: str | None = None,
+        kind: str | None = None,
+        team: str | None = None,
+        limit: int = 50,
+        offset: int = 0,
     ) -> tuple[list[JobRecord], int]:
-        """A page of jobs, newest first, and the total count matching the filters."""
+        """A page of jobs, newest first, and the total count matching the filters (``team`` None: all teams)."""
         filters = []
+        if team is not None:
+            filters.append(team_filter(team))
         if status is not None:
             filters.append(JobRow.status == status)
         if kind is not None:
@@ -346,7 +495,11 @@ class JobStore:
         return [_record_from_light(r) for r in rows], int(total)
 
     # -- transitions ------------------------------------------------------------------------------
-    def _update(self, job_id: str, where: Sequence[Any], **values: Any) -> bool:
+    def _update(self, job_id: str, where: Sequence[Any], *, visible: bool = True, **values: Any) -> bool:
+        """One conditional UPDATE; ``visible`` changes (all but heartbeats) bump the version."""
+        if visible:
+            values.setdefault("version", func.coalesce(JobRow.version, 0) + 1)
+            values.setdefault("updated_at", utcnow())
         with self._session() as session:
             res = session.execute(update(JobRow).where(JobRow.id == job_id, *where).values(**values))
         return bool(res.rowcount)  # type: ignore[attr-defined]
@@ -385,13 +538,14 @@ class JobStore:
             job_id,
             [takeable, JobRow.attempts < max_attempts],
             status="running", stage="starting", attempts=JobRow.attempts + 1, worker=worker,
-            started_at=now, heartbeat_at=now,
+            started_at=now, heartbeat_at=now, start_progress=JobRow.progress, progress_at=now,
+            received_by=None,
         )  # fmt: skip
         return self.get_job(job_id) if claimed else None
 
     def heartbeat(self, job_id: str) -> str | None:
         """Record that the worker is alive; returns the job's status (so a worker sees a cancel)."""
-        self._update(job_id, [JobRow.status == "running"], heartbeat_at=utcnow())
+        self._update(job_id, [JobRow.status == "running"], visible=False, heartbeat_at=utcnow())
         return self.status(job_id)
 
     def status(self, job_id: str) -> str | None:
@@ -401,12 +555,21 @@ class JobStore:
     def report_progress(self, job_id: str, fraction: float, stage: str) -> bool:
         """Store progress; it never goes backwards, even when a re-run starts again from zero."""
         fraction = min(max(float(fraction), 0.0), 1.0)
+        stage = stage[:64]
+        now = utcnow()
+        rises = JobRow.progress < fraction
+        changed = rises | (JobRow.stage != stage)
+        # SET expressions read the row as it was, so `rises` and `changed` see the old values.
         return self._update(
             job_id,
             [JobRow.status == "running"],
-            progress=case((JobRow.progress < fraction, fraction), else_=JobRow.progress),
-            stage=stage[:64],
-            heartbeat_at=utcnow(),
+            visible=False,
+            progress=case((rises, fraction), else_=JobRow.progress),
+            progress_at=case((rises, now), else_=JobRow.progress_at),
+            stage=stage,
+            heartbeat_at=now,
+            version=case((changed, func.coalesce(JobRow.version, 0) + 1), else_=JobRow.version),
+            updated_at=case((changed, now), else_=JobRow.updated_at),
         )
 
     def succeed(
@@ -442,13 +605,20 @@ class JobStore:
 
     # -- recovery ---------------------------------------------------------------------------------
     def sweep(
-        self, *, stale_after_s: float, max_attempts: int, redispatch_after_s: float
+        self,
+        *,
+        stale_after_s: float,
+        max_attempts: int,
+        redispatch_after_s: float,
+        worker_timeout_s: float | None = None,
     ) -> tuple[list[str], list[str]]:
         """Find jobs whose worker died and jobs whose message was lost.
 
         A running job with a stale heartbeat goes back to queued (or is failed if it has used its
-        attempts); a job queued for too long is only re-sent. Both lists are ids the caller must
-        dispatch again; a duplicate message is harmless because :meth:`claim` lets one runner win.
+        attempts); a job queued for too long is only re-sent, and so (with ``worker_timeout_s``) is a
+        queued job whose message was received by a worker that has since died before claiming it
+        (the message then sits in that worker's unacknowledged set). Both lists are ids the caller
+        must dispatch again; a duplicate message is harmless because :meth:`claim` lets one runner win.
         A fanned-out job (stage ``subproblems``) is never re-queued here: its parts are swept by
         :meth:`sweep_parts`, and once they are all done a lost assembly by :meth:`sweep_unassembled`.
         """
@@ -468,6 +638,8 @@ class JobStore:
                     )
                 ).scalars()
             )
+        if worker_timeout_s is not None:
+            lost.extend(job_id for job_id in self._orphaned_receipts(worker_timeout_s) if job_id not in lost)
         requeued: list[str] = []
         for job_id, attempts in dead:
             stale = [JobRow.status == "running", JobRow.heartbeat_at < stale_before]
@@ -479,6 +651,26 @@ class JobStore:
             elif self._update(job_id, stale, status="queued", stage="requeued", worker=None):
                 requeued.append(job_id)
         return requeued, lost
+
+    def _orphaned_receipts(self, worker_timeout_s: float) -> list[str]:
+        """Queued jobs received by a worker instance that is gone; each is handed out once (CAS)."""
+        cutoff = utcnow() - timedelta(seconds=worker_timeout_s)
+        with self._session() as session:
+            rows = session.execute(
+                select(JobRow.id, JobRow.received_by).where(
+                    JobRow.status == "queued",
+                    JobRow.received_by.is_not(None),
+                    JobRow.received_at < cutoff,
+                    ~_live_worker(JobRow.received_by, cutoff),
+                )
+            ).all()
+        return [
+            job_id
+            for job_id, receiver in rows
+            if self._update(
+                job_id, [JobRow.status == "queued", JobRow.received_by == receiver], visible=False, received_by=None
+            )
+        ]
 
     def sweep_unassembled(self, *, stale_after_s: float) -> list[str]:
         """Fanned-out jobs whose parts are all done but whose assembly has not started.
@@ -507,18 +699,33 @@ class JobStore:
                 ).scalars()
             )
         stale = [JobRow.status == "running", JobRow.stage == FANOUT_STAGE, JobRow.heartbeat_at < stale_before]
-        return [job_id for job_id in candidates if self._update(job_id, stale, heartbeat_at=now)]
+        return [job_id for job_id in candidates if self._update(job_id, stale, visible=False, heartbeat_at=now)]
 
     def sweep_parts(
-        self, *, stale_after_s: float, max_attempts: int, redispatch_after_s: float
+        self,
+        *,
+        stale_after_s: float,
+        max_attempts: int,
+        redispatch_after_s: float,
+        worker_timeout_s: float | None = None,
     ) -> list[tuple[str, int, str | None]]:
-        """Parts to send again: running with a stale heartbeat (worker died) or pending for too long.
+        """Parts to send again: running with a stale heartbeat (worker died), pending for too long,
+        or (with ``worker_timeout_s``) pending but received by a worker that is gone.
 
         Returns (job id, part index, task id). A part that has died ``max_attempts`` times fails its job.
         """
         now = utcnow()
         stale_before = now - timedelta(seconds=stale_after_s)
         resend: list[tuple[str, int, str | None]] = []
+        orphaned: Any = False
+        if worker_timeout_s is not None:
+            cutoff = now - timedelta(seconds=worker_timeout_s)
+            orphaned = (
+                (JobPartRow.status == "pending")
+                & JobPartRow.received_by.is_not(None)
+                & (JobPartRow.received_at < cutoff)
+                & ~_live_worker(JobPartRow.received_by, cutoff)
+            )
         with self._session() as session:
             rows = session.execute(
                 select(JobPartRow.job_id, JobPartRow.idx, JobPartRow.status, JobPartRow.attempts, JobPartRow.task_id)
@@ -529,7 +736,8 @@ class JobStore:
                     | (
                         (JobPartRow.status == "pending")
                         & (JobPartRow.dispatched_at < now - timedelta(seconds=redispatch_after_s))
-                    ),
+                    )
+                    | orphaned,
                 )
             ).all()
         for job_id, idx, status, attempts, task_id in rows:
@@ -540,7 +748,7 @@ class JobStore:
                 res = session.execute(
                     update(JobPartRow)
                     .where(JobPartRow.job_id == job_id, JobPartRow.idx == idx, JobPartRow.status == status)
-                    .values(status="pending", dispatched_at=now, updated_at=now)
+                    .values(status="pending", dispatched_at=now, updated_at=now, received_by=None)
                 )
             if res.rowcount:  # type: ignore[attr-defined]
                 resend.append((job_id, idx, task_id))
@@ -594,7 +802,12 @@ class JobStore:
                     | ((JobPartRow.status == "running") & (JobPartRow.heartbeat_at < stale_before)),
                 )
                 .values(
-                    status="running", attempts=JobPartRow.attempts + 1, worker=worker, heartbeat_at=now, updated_at=now
+                    status="running",
+                    attempts=JobPartRow.attempts + 1,
+                    worker=worker,
+                    heartbeat_at=now,
+                    updated_at=now,
+                    received_by=None,
                 )
             )
             if not res.rowcount:  # type: ignore[attr-defined]
@@ -669,3 +882,57 @@ class JobStore:
             stage=ASSEMBLY_STAGE,
             heartbeat_at=utcnow(),
         )
+
+    # -- worker liveness and receipts -------------------------------------------------------------
+    def worker_beat(self, instance: str, hostname: str, pid: int) -> None:
+        """Record that worker ``instance`` (its main process) is alive now."""
+        now = utcnow()
+        with self._session() as session:
+            res = session.execute(update(WorkerRow).where(WorkerRow.instance == instance).values(heartbeat_at=now))
+            if not res.rowcount:  # type: ignore[attr-defined]
+                session.add(WorkerRow(instance=instance, hostname=hostname, pid=pid, started_at=now, heartbeat_at=now))
+
+    def worker_gone(self, instance: str) -> None:
+        """A worker that stops cleanly says so (what it had received was handed back to the broker)."""
+        with self._session() as session:
+            session.execute(WorkerRow.__table__.delete().where(WorkerRow.instance == instance))
+
+    def live_workers(self, timeout_s: float) -> list[tuple[str, str]]:
+        """(instance, hostname) of the workers whose heartbeat is fresher than ``timeout_s``."""
+        cutoff = utcnow() - timedelta(seconds=timeout_s)
+        with self._session() as session:
+            rows = session.execute(
+                select(WorkerRow.instance, WorkerRow.hostname).where(WorkerRow.heartbeat_at >= cutoff)
+            ).all()
+        return [(str(i), str(h)) for i, h in rows]
+
+    def prune_workers(self, older_than_s: float = 86400.0) -> None:
+        cutoff = utcnow() - timedelta(seconds=older_than_s)
+        with self._session() as session:
+            session.execute(WorkerRow.__table__.delete().where(WorkerRow.heartbeat_at < cutoff))
+
+    def record_receipts(self, receipts: Sequence[tuple[str, int | None, str]]) -> None:
+        """Note which worker instance took each message: (job id, part index or None, instance).
+
+        Only a still-queued job (a still-pending part) keeps a receipt; claiming clears it.
+        """
+        now = utcnow()
+        with self._session() as session:
+            for job_id, idx, instance in receipts:
+                if idx is None:
+                    session.execute(
+                        update(JobRow)
+                        .where(JobRow.id == job_id, JobRow.status == "queued")
+                        .values(received_by=instance, received_at=now)
+                    )
+                else:
+                    session.execute(
+                        update(JobPartRow)
+                        .where(JobPartRow.job_id == job_id, JobPartRow.idx == idx, JobPartRow.status == "pending")
+                        .values(received_by=instance, received_at=now)
+                    )
+
+
+def _live_worker(instance: Any, cutoff: datetime) -> Any:
+    """SQL: a worker row for ``instance`` with a heartbeat at or after ``cutoff`` exists."""
+    return select(WorkerRow.instance).where(WorkerRow.instance == instance, WorkerRow.heartbeat_at >= cutoff).exists()
