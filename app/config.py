@@ -7,7 +7,9 @@ without one: ``DATABASE_URL`` and ``REDIS_URL``.
 
 from __future__ import annotations
 
+import re
 import secrets
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -40,7 +42,13 @@ class Settings(BaseSettings):
     data_dir: Path = Field(default=Path("var"), description="Where the embedded SQLite files live.")
 
     api_keys: Annotated[list[str], NoDecode] = Field(
-        default_factory=list, description="Comma-separated API keys accepted as Authorization: Bearer."
+        default_factory=list,
+        description="Comma-separated API keys accepted as Authorization: Bearer: `team:key`, `team:key:admin` "
+        "(sees every team's jobs) or a bare `key` (team `default`).",
+    )
+    api_keys_file: Path | None = Field(
+        default=None,
+        description="A file of more keys, one entry per line as in api_keys (# comments); re-read when it changes.",
     )
     read_requires_key: bool = Field(default=False, description="Also require a key for GET endpoints.")
     cors_origins: Annotated[list[str], NoDecode] = Field(default_factory=list)
@@ -57,10 +65,24 @@ class Settings(BaseSettings):
         default=False, description="Also write successful GET /jobs/{id} polls to the access log."
     )
 
+    events_interval_s: float = Field(
+        default=0.25, gt=0, le=10, description="How often each API process reads a job that has event subscribers."
+    )
+    events_keepalive_s: float = Field(default=15.0, gt=0, description="Comment line sent on a quiet event stream.")
+
     heartbeat_interval_s: float = Field(default=5.0, gt=0)
     heartbeat_timeout_s: float = Field(default=60.0, gt=0, description="Running job presumed dead after.")
     sweep_interval_s: float = Field(default=10.0, ge=0, description="0 disables the sweeper.")
     max_attempts: int = Field(default=3, ge=1, description="Runs of one job before it is failed.")
+    worker_heartbeat_s: float = Field(default=3.0, gt=0, description="How often a worker says it is alive.")
+    worker_timeout_s: float = Field(
+        default=12.0, gt=0, description="A worker silent this long is dead: what it took and did not claim is re-sent."
+    )
+    worker_db_retry_s: float = Field(
+        default=300.0,
+        ge=0,
+        description="How long a worker waits for a database that is down before it hands a task back.",
+    )
     redispatch_queued_after_s: float = Field(
         default=600.0, gt=0, description="Re-send a job still queued after this long (lost message)."
     )
@@ -80,6 +102,13 @@ class Settings(BaseSettings):
     @classmethod
     def _lists_from_commas(cls, value: Any) -> Any:
         return _split_commas(value)
+
+    @field_validator("api_keys")
+    @classmethod
+    def _key_entries(cls, value: list[str]) -> list[str]:
+        for entry in value:
+            parse_key_entry(entry)  # raises ValueError naming the problem (never the key)
+        return value
 
     @property
     def embedded(self) -> bool:
@@ -105,6 +134,45 @@ class Settings(BaseSettings):
         return self.embedded if self.embedded_worker is None else self.embedded_worker
 
 
+DEFAULT_TEAM = "default"
+_TEAM_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
+
+
+@dataclass(frozen=True)
+class KeyEntry:
+    """One accepted API key: the team it belongs to, and whether it sees every team's jobs."""
+
+    team: str
+    key: str
+    admin: bool = False
+
+
+def parse_key_entry(entry: str) -> KeyEntry:
+    """``team:key``, ``team:key:admin`` or a bare ``key`` (team ``default``).
+
+    Raises
+    ------
+    ValueError
+        Naming what is wrong; the message never contains the key itself.
+    """
+    parts = entry.strip().split(":")
+    if len(parts) == 1:
+        team, key, flag = DEFAULT_TEAM, parts[0], ""
+    elif len(parts) == 2:
+        team, key, flag = parts[0], parts[1], ""
+    elif len(parts) == 3:
+        team, key, flag = parts
+    else:
+        raise ValueError("an API key entry is team:key or team:key:admin (keys cannot contain ':')")
+    if not _TEAM_NAME.fullmatch(team):
+        raise ValueError(f"team name {team[:64]!r} must be 1-64 letters, digits, '_', '.' or '-'")
+    if flag not in ("", "admin"):
+        raise ValueError(f"the third field of an API key entry of team {team!r} must be 'admin'")
+    if not key:
+        raise ValueError(f"an API key entry of team {team!r} has an empty key")
+    return KeyEntry(team, key, flag == "admin")
+
+
 def get_settings(**overrides: Any) -> Settings:
     """Build settings from the environment; keyword overrides win (used by tests and the CLI)."""
     return Settings(**overrides)
@@ -116,7 +184,7 @@ def ensure_api_keys(settings: Settings) -> tuple[Settings, str | None]:
     With no key configured, writes must still be protected, so a random key is made up and the
     caller prints it once.
     """
-    if settings.api_keys:
+    if settings.api_keys or settings.api_keys_file is not None:
         return settings, None
     key = secrets.token_urlsafe(24)
     return settings.model_copy(update={"api_keys": [key]}), key

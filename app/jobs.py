@@ -18,7 +18,7 @@ from celery import Celery
 from kombu.transport.sqlalchemy import Transport as _SQLAlchemyTransport
 
 from app.config import Settings
-from app.store import JobRecord, JobStore
+from app.store import DEFAULT_TEAM, JobRecord, JobStore, is_outage
 
 if TYPE_CHECKING:
     from app.schemas.case import CaseSpec
@@ -80,6 +80,10 @@ def celery_config(settings: Settings) -> dict[str, Any]:
         settings.data_dir.mkdir(parents=True, exist_ok=True)
     else:
         conf["broker_transport_options"] = {"visibility_timeout": visibility_timeout_s}
+        # Take a message only when a pool process is free to run it: a message held in reserve by
+        # a worker that then dies sits unacknowledged for the whole visibility timeout. (What a
+        # worker has received and not yet claimed is also re-sent when the worker dies: receipts.)
+        conf["worker_disable_prefetch"] = True
         conf["result_backend_transport_options"] = {"visibility_timeout": visibility_timeout_s}
         conf["redis_backend_health_check_interval"] = 30
     return conf
@@ -246,12 +250,13 @@ class JobService:
         checked: Preflight,
         *,
         owner: str | None = None,
+        team: str = DEFAULT_TEAM,
         idempotency_key: str | None = None,
         request_hash: str | None = None,
     ) -> tuple[JobRecord, bool]:
-        """Store the job and queue it; returns the record and whether it is new."""
+        """Store the job (of ``team``) and queue it; returns the record and whether it is new."""
         record, created = self.store.create_job(
-            str(uuid.uuid4()), kind, checked.spec, budget=checked.budget, owner=owner,
+            str(uuid.uuid4()), kind, checked.spec, budget=checked.budget, owner=owner, team=team,
             idempotency_key=idempotency_key, request_hash=request_hash,
         )  # fmt: skip
         if created:
@@ -308,12 +313,14 @@ class JobService:
             stale_after_s=self.settings.heartbeat_timeout_s,
             max_attempts=self.settings.max_attempts,
             redispatch_after_s=self.settings.redispatch_queued_after_s,
+            worker_timeout_s=self.settings.worker_timeout_s,
         )
         sent = [job_id for job_id in (*requeued, *lost) if self.dispatch(job_id)]
         parts = self.store.sweep_parts(
             stale_after_s=self.settings.heartbeat_timeout_s,
             max_attempts=self.settings.max_attempts,
             redispatch_after_s=self.settings.redispatch_queued_after_s,
+            worker_timeout_s=self.settings.worker_timeout_s,
         )
         for job_id, idx, task_id in parts:
             self._resend_part(job_id, idx, task_id)
@@ -391,8 +398,11 @@ class Sweeper:
         while not self._stop.wait(self.interval_s):
             try:
                 self.service.sweep_once()
-            except Exception:  # keep sweeping: the database may be back at the next round
-                log.exception("sweep failed")
+            except Exception as exc:  # keep sweeping: the database may be back at the next round
+                if is_outage(exc):
+                    log.warning("sweep skipped: job store unavailable (%s)", type(exc).__name__)
+                else:
+                    log.exception("sweep failed")
 
     def stop(self) -> None:
         self._stop.set()

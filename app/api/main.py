@@ -7,7 +7,6 @@ Everything the app needs (store, Celery client, sweeper) is built here, per app,
 from __future__ import annotations
 
 import gc
-import hashlib
 import importlib
 import logging
 from collections.abc import AsyncIterator
@@ -19,6 +18,7 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.middleware.cors import CORSMiddleware
 
 from app.api import errors, openapi
+from app.api.keys import KeyRing
 from app.api.routes import cases, health, jobs
 from app.api.status_cache import StatusCache, StatusCacheMiddleware
 from app.config import Settings, ensure_api_keys, get_settings
@@ -100,7 +100,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     state.sweeper = sweeper
     state.celery = celery
     state.generated_api_key = generated
-    state.api_key_digests = [hashlib.sha256(k.encode()).digest() for k in settings.api_keys]
+    state.keyring = KeyRing(settings.api_keys, settings.api_keys_file)
     state.case_cache = {}
     state.status_cache = StatusCache(settings.status_cache_ttl_s)
 
@@ -110,7 +110,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         cache=state.status_cache,
         prefix=f"{API_PREFIX}/jobs/",
         read_requires_key=settings.read_requires_key,
-        key_digests=state.api_key_digests,
+        keyring=state.keyring,
     )
     if settings.cors_origins:
         app.add_middleware(

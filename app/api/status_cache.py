@@ -18,11 +18,12 @@ from __future__ import annotations
 
 import time
 from collections import OrderedDict
-from collections.abc import Awaitable, Callable, MutableMapping, Sequence
+from collections.abc import Awaitable, Callable, MutableMapping
 from dataclasses import dataclass
 from typing import Any
 
-from app.api.deps import key_matches
+from app.api.keys import KeyRing
+from app.store import DEFAULT_TEAM
 
 Scope = MutableMapping[str, Any]
 Message = MutableMapping[str, Any]
@@ -37,6 +38,7 @@ JSON_HEADERS = [(b"content-type", b"application/json")]
 class _Entry:
     body: bytes | None  # None: dropped by a write (reads started before ``read_at`` are refused)
     read_at: float  # time.monotonic() when the store read that produced ``body`` started
+    team: str | None = None  # the job's team: a hit is served only to a reader who sees it
     refreshing_since: float | None = None
 
 
@@ -63,10 +65,15 @@ class StatusCache:
     def enabled(self) -> bool:
         return self.ttl_s > 0
 
-    def get(self, job_id: str) -> bytes | None:
-        """The body to answer with, or None: then the caller must read the store and :meth:`put`."""
+    def get(self, job_id: str, team: str | None = None, *, any_team: bool = True) -> bytes | None:
+        """The body to answer with, or None: then the caller must read the store and :meth:`put`.
+
+        Unless ``any_team``, only an entry of ``team`` is served (the route answers the others).
+        """
         entry = self._entries.get(job_id)
         if entry is None or entry.body is None:
+            return None
+        if not any_team and (entry.team or DEFAULT_TEAM) != team:
             return None
         now = time.monotonic()
         if now < entry.read_at + self.ttl_s:
@@ -78,14 +85,14 @@ class StatusCache:
         entry.refreshing_since = now  # this caller refreshes it
         return None
 
-    def put(self, job_id: str, body: bytes, read_at: float) -> None:
+    def put(self, job_id: str, body: bytes, read_at: float, team: str | None = None) -> None:
         """Store a body read at ``read_at``; an older read never replaces a newer one."""
         if not self.enabled:
             return
         entry = self._entries.get(job_id)
         if entry is not None and entry.read_at > read_at:
             return
-        self._store(job_id, _Entry(body, read_at))
+        self._store(job_id, _Entry(body, read_at, team))
 
     def invalidate(self, job_id: str) -> None:
         """Drop the job's answer after a write: the next poll reads the store, and a read that
@@ -105,8 +112,9 @@ class StatusCache:
 class StatusCacheMiddleware:
     """Answers ``GET {prefix}{id}`` from a :class:`StatusCache` hit; anything else goes to ``app``.
 
-    ``key_digests`` are the SHA-256 digests of the accepted API keys; with ``read_requires_key`` a
-    hit is served only to a request carrying one of them (the app answers the others with its 401).
+    A request carrying a key (required with ``read_requires_key``) is served a hit only when the
+    ``keyring`` accepts the key and its team sees the job; the app answers every other request,
+    so a 401 or another team's 404 keeps one format.
     """
 
     def __init__(
@@ -116,13 +124,13 @@ class StatusCacheMiddleware:
         cache: StatusCache,
         prefix: str,
         read_requires_key: bool,
-        key_digests: Sequence[bytes],
+        keyring: KeyRing,
     ) -> None:
         self.app = app
         self.cache = cache
         self.prefix = prefix
         self.read_requires_key = read_requires_key
-        self.key_digests = list(key_digests)
+        self.keyring = keyring
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         body = self._hit(scope) if scope["type"] == "http" and self.cache.enabled else None
@@ -142,15 +150,13 @@ class StatusCacheMiddleware:
         job_id = path[len(self.prefix) :]
         if not job_id or "/" in job_id:
             return None
-        if self.read_requires_key and not self._has_valid_key(scope):
+        header = next((value for name, value in scope["headers"] if name == b"authorization"), None)
+        if header is None:
+            return None if self.read_requires_key else self.cache.get(job_id)
+        scheme, _, token = header.decode("latin-1").partition(" ")
+        if scheme.lower() != "bearer" or not token.strip():
             return None
-        return self.cache.get(job_id)
-
-    def _has_valid_key(self, scope: Scope) -> bool:
-        for name, value in scope["headers"]:
-            if name == b"authorization":
-                scheme, _, token = value.decode("latin-1").partition(" ")
-                if scheme.lower() != "bearer" or not token.strip():
-                    return False
-                return key_matches(token.strip(), self.key_digests)
-        return False
+        principal = self.keyring.lookup(token.strip())
+        if principal is None:
+            return None
+        return self.cache.get(job_id, principal.team, any_team=principal.admin)

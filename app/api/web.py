@@ -11,10 +11,10 @@ from html import escape
 from pathlib import Path as FsPath
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends, HTTPException, Path, Query
+from fastapi import APIRouter, Depends, HTTPException, Query
 from fastapi.responses import FileResponse, HTMLResponse
 
-from app.api.deps import ReaderDep, SettingsDep, StoreDep
+from app.api.deps import JobId, ReaderDep, SettingsDep, StoreDep, find_job
 from app.mapexport import DEFAULT_ATTRIBUTION, build_map_html
 
 WEB_DIR = FsPath(__file__).resolve().parents[2] / "web"
@@ -71,14 +71,14 @@ def _message_page(status_code: int, title: str, message: str) -> HTMLResponse:
     responses={404: {"description": "no such job"}, 409: {"description": "job has no result yet or failed"}},
 )
 def job_map_html(
-    job_id: Annotated[str, Path(min_length=1, max_length=64, description="The job id returned by POST /jobs.")],
+    job_id: JobId,
     store: StoreDep,
-    _: ReaderDep,
+    reader: ReaderDep,
     tile_url: TileUrl,
     download: Annotated[bool, Query(description="send as an attachment")] = False,
 ) -> HTMLResponse:
     """A standalone map of a finished job that opens offline (Leaflet inlined), for mailing or archiving."""
-    job = store.get_job(job_id)  # full record: the result is needed
+    job = find_job(store, job_id, reader)  # full record: the result is needed
     if job is None:
         return _message_page(404, "No such job", f"There is no job with id {job_id}.")
     if job.status != "succeeded" or not isinstance(job.result, dict):

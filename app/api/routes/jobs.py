@@ -7,18 +7,17 @@ import json
 import time
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Header, HTTPException, Path, Query, Request, Response
+from fastapi import APIRouter, Header, HTTPException, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse, PlainTextResponse
 
 from app.api import formats
-from app.api.deps import ReaderDep, ServiceDep, SettingsDep, StoreDep, WriterDep
+from app.api.deps import JobId, ReaderDep, ServiceDep, SettingsDep, StoreDep, WriterDep, find_job
 from app.jobs import preflight
 from app.schemas.jobs import JobCreate, JobKind, JobPublic, JobsPublic, JobStatus, Message, ResultFormat
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 
-JobId = Annotated[str, Path(min_length=1, max_length=64, description="The job id returned by POST /jobs.")]
 MEDIA_TYPES = {
     ResultFormat.geojson: "application/geo+json",
     ResultFormat.kml: "application/vnd.google-earth.kml+xml",
@@ -42,7 +41,7 @@ def create_job(
     response: Response,
     service: ServiceDep,
     settings: SettingsDep,
-    owner: WriterDep,
+    writer: WriterDep,
     idempotency_key: Annotated[
         str | None,
         Header(
@@ -59,7 +58,8 @@ def create_job(
         json.dumps({"kind": body.kind.value, "spec": checked.spec}, sort_keys=True).encode()
     ).hexdigest()
     record, created = service.submit(
-        body.kind.value, checked, owner=owner, idempotency_key=idempotency_key, request_hash=request_hash
+        body.kind.value, checked, owner=writer.owner, team=writer.team, idempotency_key=idempotency_key,
+        request_hash=request_hash,
     )
     response.headers["Location"] = f"/api/v1/jobs/{record.id}"
     if not created:
@@ -70,21 +70,25 @@ def create_job(
 @router.get("")
 def list_jobs(
     store: StoreDep,
-    _: ReaderDep,
+    reader: ReaderDep,
     status: Annotated[JobStatus | None, Query(description="Only jobs in this status.")] = None,
     kind: Annotated[JobKind | None, Query(description="Only jobs of this kind.")] = None,
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
     offset: Annotated[int, Query(ge=0, le=1_000_000_000)] = 0,
 ) -> JobsPublic:
-    """Jobs, newest first, filtered by status and kind."""
+    """Jobs of the caller's team (all with an admin key or open reads), newest first, filtered by status and kind."""
     records, total = store.list_jobs(
-        status=status.value if status else None, kind=kind.value if kind else None, limit=limit, offset=offset
+        status=status.value if status else None,
+        kind=kind.value if kind else None,
+        team=reader.scope if reader else None,
+        limit=limit,
+        offset=offset,
     )
     return JobsPublic(data=[JobPublic.from_record(r) for r in records], count=total, limit=limit, offset=offset)
 
 
 @router.get("/{job_id}", response_model=JobPublic, responses=_404)
-async def get_job(job_id: JobId, request: Request, _: ReaderDep) -> Response:
+async def get_job(job_id: JobId, request: Request, reader: ReaderDep) -> Response:
     """Status, stage, progress (0..1), attempts, simulations used, timings and error of one job.
 
     The answer may be up to ``TUBES_STATUS_CACHE_TTL_S`` (default 0.25 s) old.
@@ -95,11 +99,11 @@ async def get_job(job_id: JobId, request: Request, _: ReaderDep) -> Response:
     # (and with it every other poll); `read_at` keeps a slower, older read from replacing a newer.
     state = request.app.state
     read_at = time.monotonic()
-    record = await run_in_threadpool(state.store.get_job, job_id, full=False)
+    record = await run_in_threadpool(find_job, state.store, job_id, reader, full=False)
     if record is None:
-        raise HTTPException(404, f"no job with id {job_id}")
+        raise HTTPException(404, f"no job with id {job_id!r}")
     body = JobPublic.from_record(record).model_dump_json().encode()
-    state.status_cache.put(job_id, body, read_at)
+    state.status_cache.put(job_id, body, read_at, record.team)
     return Response(body, media_type="application/json")
 
 
@@ -118,13 +122,13 @@ async def get_job(job_id: JobId, request: Request, _: ReaderDep) -> Response:
 def get_result(
     job_id: JobId,
     store: StoreDep,
-    _: ReaderDep,
+    reader: ReaderDep,
     format: Annotated[ResultFormat, Query(description="geojson (default), kml or csv")] = ResultFormat.geojson,
 ) -> Response:
     """The result of a succeeded job: GeoJSON FeatureCollection by default, or ?format=kml / csv."""
-    record = store.get_job(job_id)
+    record = find_job(store, job_id, reader)
     if record is None:
-        raise HTTPException(404, f"no job with id {job_id}")
+        raise HTTPException(404, f"no job with id {job_id!r}")
     if record.status != "succeeded" or record.result is None:
         reason = f": {record.error}" if record.error else ""
         raise HTTPException(409, f"job {job_id} is {record.status}{reason}; it has no result")
@@ -140,8 +144,10 @@ def get_result(
 
 
 @router.delete("/{job_id}", responses={**_401, **_404, 409: {"model": Message, "description": "already finished"}})
-async def cancel_job(job_id: JobId, request: Request, service: ServiceDep, _: WriterDep) -> JobPublic:
-    """Cancel a queued or running job (its tasks are revoked and it is marked cancelled)."""
+async def cancel_job(job_id: JobId, request: Request, service: ServiceDep, writer: WriterDep) -> JobPublic:
+    """Cancel a queued or running job of the caller's team (its tasks are revoked and it is marked cancelled)."""
+    if await run_in_threadpool(find_job, service.store, job_id, writer, full=False) is None:
+        raise HTTPException(404, f"no job with id {job_id!r}")
     record = await run_in_threadpool(service.cancel, job_id)
     # Read-your-writes: the canceller's next poll must not see the cached 'running'. Back on the
     # event loop here, the only thread that touches the cache.
