@@ -182,6 +182,26 @@ class WorkerRow(Base):
     heartbeat_at: Mapped[datetime] = mapped_column(UTCDateTime, index=True)
 
 
+STAGE_NAMES = (
+    "queued", "requeued", "starting", "running", "plan", "simulate", "montecarlo", "sobol", "subproblems",
+    "assembling", "done", "failed", "cancelled",
+)  # fmt: skip
+"""What a job can be doing: the part of ``stage`` before its first colon (the rest is detail)."""
+
+
+def split_stage(stage: str) -> tuple[str, str | None]:
+    """``"assembling: montecarlo: simulate"`` -> ``("assembling", "montecarlo: simulate")``.
+
+    A name outside :data:`STAGE_NAMES` (an engine that grew a stage) is "running" with the whole
+    stage as detail, so that clients can switch on the name.
+    """
+    name, sep, detail = stage.partition(":")
+    name = name.strip()
+    if name not in STAGE_NAMES:
+        return "running", stage or None
+    return name, (detail.strip() or None) if sep else None
+
+
 FANOUT_STAGE = "subproblems"
 """Stage of a job whose parts are out on the workers: the parts carry its liveness."""
 ASSEMBLY_STAGE = "assembling"
@@ -220,6 +240,24 @@ class JobRecord:
     spec: dict[str, Any] | None = None
     result: dict[str, Any] | None = None
     summary: dict[str, Any] | None = None
+
+    def eta_s(self, now: datetime) -> float | None:
+        """Seconds left, from the mean progress rate of this attempt (None: not running, or too early).
+
+        rate = (progress - progress at the claim) / (time of the last rise - start of the attempt);
+        eta = (1 - progress) / rate - time since the last rise. The mean over the attempt is steadier
+        than the last interval's rate (progress arrives in uneven steps, e.g. one per tube part), and
+        a re-run's inherited progress does not count as speed. Stage weights are fixed shares, so
+        the estimate is as good as they are (a tube's assembly is its last 10 %).
+        """
+        if self.status != "running" or self.started_at is None or self.progress_at is None:
+            return None
+        gained = self.progress - (self.start_progress or 0.0)
+        elapsed_s = (self.progress_at - self.started_at).total_seconds()
+        if gained < 0.005 or elapsed_s < 0.5:
+            return None
+        left_s = (1.0 - self.progress) * elapsed_s / gained - (now - self.progress_at).total_seconds()
+        return round(max(left_s, 0.0), 1)
 
 
 _LIGHT_FIELDS = (

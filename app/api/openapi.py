@@ -41,6 +41,20 @@ def job_examples() -> dict[str, Any]:
     }
 
 
+UNREADABLE_BODY = {
+    "description": "the body could not be read (not UTF-8 JSON); a body that is JSON but invalid is a 422",
+    "content": {"application/json": {"schema": {"$ref": "#/components/schemas/Message"}}},
+}
+
+
+def document_unreadable_bodies(schema: dict[str, Any]) -> None:
+    """Add the 400 that FastAPI answers for an unreadable body to every operation that takes one."""
+    for operations in schema.get("paths", {}).values():
+        for operation in operations.values():
+            if isinstance(operation, dict) and "requestBody" in operation:
+                operation.setdefault("responses", {}).setdefault("400", UNREADABLE_BODY)
+
+
 def install(app: FastAPI) -> None:
     """Replace ``app.openapi`` by a cached builder that adds the POST /jobs examples."""
 
@@ -53,6 +67,7 @@ def install(app: FastAPI) -> None:
                 routes=app.routes,
                 tags=app.openapi_tags,
             )
+            document_unreadable_bodies(schema)
             body = schema["paths"].get("/api/v1/jobs", {}).get("post", {}).get("requestBody", {})
             media = body.get("content", {}).get("application/json")
             examples = job_examples()

@@ -9,6 +9,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.schemas.case import CaseSpec
+from app.store import STAGE_NAMES, split_stage
 
 
 class JobKind(StrEnum):
@@ -24,6 +25,10 @@ class JobStatus(StrEnum):
     succeeded = "succeeded"
     failed = "failed"
     cancelled = "cancelled"
+
+
+JobStage = StrEnum("JobStage", {name: name for name in STAGE_NAMES})  # type: ignore[misc]
+"""What a job is doing, by name (app.store.STAGE_NAMES)."""
 
 
 class ResultFormat(StrEnum):
@@ -45,6 +50,7 @@ class JobCreate(BaseModel):
 class JobLinks(BaseModel):
     self: str
     result: str
+    events: str = Field(description="Server-sent events of this job's status (text/event-stream).")
 
 
 class JobTimings(BaseModel):
@@ -54,6 +60,7 @@ class JobTimings(BaseModel):
     started_at: datetime | None = None
     finished_at: datetime | None = None
     heartbeat_at: datetime | None = None
+    updated_at: datetime | None = Field(default=None, description="Last change a client can see.")
     queued_s: float | None = Field(default=None, description="From submission to the (last) start.")
     run_s: float | None = Field(default=None, description="From the (last) start to the end or now.")
 
@@ -65,6 +72,11 @@ class JobPublic(BaseModel):
     kind: JobKind
     status: JobStatus
     stage: str = Field(description="What the job is doing now, e.g. 'montecarlo: simulate'.")
+    stage_name: JobStage = Field(description="The stage's name (before its first colon), one of a fixed set.")
+    stage_detail: str | None = Field(default=None, description="The rest of the stage, e.g. 'simulate'.")
+    eta_s: float | None = Field(
+        default=None, description="Seconds left, from this attempt's mean progress rate; null when unknown."
+    )
     progress: float = Field(ge=0, le=1, description="Fraction done, 0..1; never decreases.")
     attempts: int = Field(description="Runs started (more than 1 after a worker was lost).")
     budget: int | None = Field(default=None, description="Most simulations this job may run.")
@@ -77,6 +89,7 @@ class JobPublic(BaseModel):
     def from_record(record: Any, base_url: str = "/api/v1") -> JobPublic:
         """Build from an ``app.store.JobRecord``."""
         now = datetime.now(UTC)
+        stage_name, stage_detail = split_stage(record.stage)
         queued_s = run_s = None
         if record.started_at is not None:
             queued_s = (record.started_at - record.created_at).total_seconds()
@@ -88,6 +101,9 @@ class JobPublic(BaseModel):
             kind=JobKind(record.kind),
             status=JobStatus(record.status),
             stage=record.stage,
+            stage_name=JobStage(stage_name),
+            stage_detail=stage_detail,
+            eta_s=record.eta_s(now),
             progress=min(max(record.progress, 0.0), 1.0),
             attempts=record.attempts,
             budget=record.budget,
@@ -98,10 +114,15 @@ class JobPublic(BaseModel):
                 started_at=record.started_at,
                 finished_at=record.finished_at,
                 heartbeat_at=record.heartbeat_at,
+                updated_at=record.updated_at,
                 queued_s=queued_s,
                 run_s=run_s,
             ),
-            links=JobLinks(self=f"{base_url}/jobs/{record.id}", result=f"{base_url}/jobs/{record.id}/result"),
+            links=JobLinks(
+                self=f"{base_url}/jobs/{record.id}",
+                result=f"{base_url}/jobs/{record.id}/result",
+                events=f"{base_url}/jobs/{record.id}/events",
+            ),
         )
 
 

@@ -156,7 +156,7 @@ def test_health_checks_database_and_broker(client: TestClient, make_client: Any,
     # and recorded as failed rather than left queued forever.
     down = make_client(redis_url="redis://127.0.0.1:1/0")
     res = down.get("/api/v1/health")
-    assert res.status_code == 503 and res.json()["broker"].startswith("error") and res.json()["database"] == "ok"
+    assert res.status_code == 503 and res.json()["broker"] == "unavailable" and res.json()["database"] == "ok"
     res = post(down, "simulate", ce5)
     assert res.status_code == 503, res.text
     jobs = down.get("/api/v1/jobs").json()["data"]
