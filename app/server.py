@@ -21,6 +21,9 @@ from pathlib import Path
 from typing import Any
 
 from app.config import Settings, ensure_api_keys, get_settings
+from app.engine._process import set_parent_death_signal
+
+__all__ = ["EmbeddedWorker", "run", "set_parent_death_signal", "worker_command"]
 
 log = logging.getLogger(__name__)
 
@@ -69,21 +72,8 @@ def worker_command(settings: Settings) -> list[str]:
     ]  # fmt: skip
 
 
-def set_parent_death_signal(sig: int) -> None:
-    """Ask Linux to send ``sig`` to this process when its parent dies (no-op elsewhere).
-
-    uvicorn re-raises SIGTERM after its shutdown, so the server can end without running ``finally``;
-    without this an embedded worker (and a worker's pool processes) would live on as orphans,
-    still computing a job nobody will collect.
-    """
-    if sys.platform.startswith("linux"):
-        import ctypes
-
-        pr_set_pdeathsig = 1
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(pr_set_pdeathsig, int(sig))
-
-
 def _worker_preexec() -> None:
+    # uvicorn re-raises SIGTERM after its shutdown, so the server can end without running `finally`.
     # SIGKILL, not SIGTERM: a warm shutdown would wait for a task that may run for hours. The
     # job's heartbeat stops and the next `tubes serve` re-queues it.
     set_parent_death_signal(signal.SIGKILL)

@@ -27,8 +27,10 @@ def context() -> WorkerContext:
     global _context
     if _context is None:
         settings = get_settings()
-        store = JobStore(settings.store_url)
-        store.create_schema()
+        # Patient: a database outage makes the worker's calls wait (with back-off) instead of
+        # failing the claim or losing a result; the task is handed back after that (B2).
+        store = JobStore(settings.store_url, outage_retry_s=settings.worker_db_retry_s)
+        store.create_schema(wait_s=max(settings.worker_db_retry_s, 60.0))
         _context = WorkerContext(settings, store)
     return _context
 

@@ -15,7 +15,7 @@ from celery import Celery, chord
 from celery.exceptions import SoftTimeLimitExceeded
 
 from app.jobs import TASK_TUBE_ASSEMBLE, TASK_TUBE_PART, job_settings
-from app.store import ASSEMBLY_STAGE, FANOUT_STAGE, JobRecord
+from app.store import ASSEMBLY_STAGE, FANOUT_STAGE, JobRecord, is_outage
 from worker.context import WorkerContext
 from worker.progress import JobCancelledError, JobMonitor
 from worker.runners import LOCAL_RUNNERS
@@ -67,6 +67,8 @@ def execute_job(ctx: WorkerContext, app: Celery, job_id: str, hostname: str) -> 
     except JobCancelledError:
         return "cancelled"
     except Exception as exc:
+        if is_outage(exc):
+            raise  # not the job's fault: the task goes back to the queue (worker.tasks)
         log.exception("job %s failed", job_id)
         store.fail(job_id, _describe(exc))
         return "failed"
@@ -125,6 +127,8 @@ def execute_part(
     except JobCancelledError:
         return "cancelled"
     except Exception as exc:
+        if is_outage(exc):
+            raise
         log.exception("job %s part %d failed", job_id, idx)
         store.fail(job_id, f"subproblem group {idx}: {_describe(exc)}")
         return "failed"
@@ -167,6 +171,8 @@ def execute_assembly(ctx: WorkerContext, job_id: str) -> str:
     except JobCancelledError:
         return "cancelled"
     except Exception as exc:
+        if is_outage(exc):
+            raise
         log.exception("job %s assembly failed", job_id)
         store.fail(job_id, f"assembly: {_describe(exc)}")
         return "failed"

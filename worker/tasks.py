@@ -2,21 +2,71 @@
 
 Tasks are thin: they hand the job id to :mod:`worker.execution` with this process's context.
 ``acks_late`` + ``reject_on_worker_lost`` come from the app configuration (``app.jobs.celery_config``).
+A task that meets a database outage (after the store's own patient retries) is handed back to the
+broker, not acknowledged: a lost claim would otherwise leave its job queued with no message.
+The worker's main process also reports its liveness and what it received (:mod:`worker.liveness`).
 """
 
 from __future__ import annotations
 
+import logging
 import os
 import signal
-from typing import Any
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 from celery import Task, shared_task
-from celery.signals import worker_process_init
+from celery.exceptions import Reject
+from celery.signals import task_received, worker_init, worker_process_init, worker_shutdown
 
+from app.config import get_settings
+from app.engine._process import set_parent_death_signal
 from app.jobs import TASK_RUN_JOB, TASK_TUBE_ASSEMBLE, TASK_TUBE_PART
-from app.server import set_parent_death_signal
+from app.store import is_outage
 from worker import execution
 from worker.context import context, reset_context
+from worker.liveness import WorkerLiveness
+
+log = logging.getLogger(__name__)
+T = TypeVar("T")
+_liveness: WorkerLiveness | None = None
+
+
+@worker_init.connect
+def _start_liveness(sender: Any = None, **_: Any) -> None:
+    # In the main process, before the pool starts: the first message may come right after.
+    global _liveness
+    settings = get_settings()
+    _liveness = WorkerLiveness(settings.store_url, str(getattr(sender, "hostname", None) or "worker"),
+                               settings.worker_heartbeat_s)  # fmt: skip
+    _liveness.start()
+
+
+@task_received.connect
+def _note_receipt(request: Any = None, **_: Any) -> None:
+    if _liveness is None or request is None:
+        return
+    args = list(request.args or ())
+    if request.name == TASK_RUN_JOB and args:
+        _liveness.received(str(args[0]))
+    elif request.name == TASK_TUBE_PART and len(args) >= 2:
+        _liveness.received(str(args[0]), int(args[1]))
+
+
+@worker_shutdown.connect
+def _stop_liveness(**_: Any) -> None:
+    if _liveness is not None:
+        _liveness.stop()
+
+
+def _hand_back_on_outage(run: Callable[[], T]) -> T:
+    try:
+        return run()
+    except Exception as exc:
+        if not is_outage(exc):
+            raise
+        log.warning("job store unavailable (%s): the task goes back to the queue", type(exc).__name__)
+        raise Reject(f"job store unavailable: {type(exc).__name__}", requeue=True) from exc
 
 
 @worker_process_init.connect
@@ -32,17 +82,18 @@ def _fresh_process(**_: Any) -> None:
 @shared_task(name=TASK_RUN_JOB, bind=True)
 def run_job(self: Task, job_id: str) -> str:
     """Run one job (a tube job is planned here and fanned out)."""
-    return execution.execute_job(context(), self.app, job_id, self.request.hostname or "worker")
+    hostname = self.request.hostname or "worker"
+    return _hand_back_on_outage(lambda: execution.execute_job(context(), self.app, job_id, hostname))
 
 
 @shared_task(name=TASK_TUBE_PART, bind=True)
 def tube_part(self: Task, job_id: str, idx: int, standalone: bool = False) -> int | str:
     """Solve one group of a tube job's MOEA/D subproblems."""
     worker = f"{self.request.hostname or 'worker'}:{os.getpid()}"
-    return execution.execute_part(context(), self.app, job_id, idx, standalone, worker)
+    return _hand_back_on_outage(lambda: execution.execute_part(context(), self.app, job_id, idx, standalone, worker))
 
 
 @shared_task(name=TASK_TUBE_ASSEMBLE, bind=True)
 def tube_assemble(self: Task, _part_results: Any, job_id: str) -> str:
     """Assemble a tube job's rings once all its parts are done (the chord body)."""
-    return execution.execute_assembly(context(), job_id)
+    return _hand_back_on_outage(lambda: execution.execute_assembly(context(), job_id))

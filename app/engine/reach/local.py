@@ -12,6 +12,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import replace
 from typing import Any
 
+from app.engine._process import die_with_parent
 from app.engine.reach.assembly import TubeResult, assemble_tube
 from app.engine.reach.model import Progress
 from app.engine.reach.moead import solve_subproblems
@@ -21,9 +22,12 @@ from app.engine.reach.subproblem import Subproblem, SubproblemResult, plan_tube
 _PROGRESS_QUEUE: Any = None
 
 
-def _worker_init(progress_queue: Any) -> None:
-    """Worker setup: a progress channel, and one numba thread (the processes already fill the cores)."""
+def _worker_init(progress_queue: Any, parent_pid: int) -> None:
+    """Worker setup: die with the parent, a progress channel, one numba thread (the processes fill the cores)."""
     global _PROGRESS_QUEUE
+    # A parent killed outright (SIGKILL, the OOM killer, a timeout) runs no clean-up: without this
+    # the pool would go on computing as orphans (the resource tracker then ends once they are gone).
+    die_with_parent(parent_pid)
     _PROGRESS_QUEUE = progress_queue
     try:
         import numba
@@ -76,7 +80,7 @@ def solve_local(
     progress_queue = ctx.Queue()
     by_group: dict[int, list[SubproblemResult]] = {}
     with ProcessPoolExecutor(
-        max_workers=len(groups), mp_context=ctx, initializer=_worker_init, initargs=(progress_queue,)
+        max_workers=len(groups), mp_context=ctx, initializer=_worker_init, initargs=(progress_queue, os.getpid())
     ) as pool:
         futures = {pool.submit(_solve_group, case, g, i): i for i, g in enumerate(groups)}
         pending = set(futures)
