@@ -18,8 +18,9 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.middleware.cors import CORSMiddleware
 
 from app.api import errors, openapi
+from app.api.events import JobWatcher
 from app.api.keys import KeyRing
-from app.api.routes import cases, health, jobs
+from app.api.routes import cases, events, health, jobs
 from app.api.status_cache import StatusCache, StatusCacheMiddleware
 from app.config import Settings, ensure_api_keys, get_settings
 from app.jobs import JobService, Sweeper, make_celery
@@ -81,6 +82,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         try:
             yield
         finally:
+            await state.watcher.close()
             sweeper.stop()
             store.dispose()
 
@@ -103,6 +105,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     state.keyring = KeyRing(settings.api_keys, settings.api_keys_file)
     state.case_cache = {}
     state.status_cache = StatusCache(settings.status_cache_ttl_s)
+    state.watcher = JobWatcher(store, state.status_cache, settings.events_interval_s)
 
     # Added before CORS, so that CORS wraps it and cached answers carry the CORS headers too.
     app.add_middleware(
@@ -122,6 +125,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
     errors.install(app)
     app.include_router(jobs.router, prefix=API_PREFIX)
+    app.include_router(events.router, prefix=API_PREFIX)
     app.include_router(cases.router, prefix=API_PREFIX)
     app.include_router(health.router, prefix=API_PREFIX)
     # /health at the root too, for load balancers and container health checks.
