@@ -33,6 +33,11 @@ def _clean(errors: Iterable[Any]) -> list[dict[str, Any]]:
     return out
 
 
+def validation_errors(errors: Iterable[Any]) -> JSONResponse:
+    """A 422 with pydantic-shaped errors (``loc``, ``msg``, ``type`` only)."""
+    return JSONResponse(status_code=422, content={"detail": _clean(errors)})
+
+
 def validation_error(loc: Iterable[str | int], message: str, kind: str = "value_error") -> JSONResponse:
     return JSONResponse(status_code=422, content={"detail": [{"loc": list(loc), "msg": message, "type": kind}]})
 
