@@ -23,6 +23,12 @@ OPERATIONS = [
     ("DELETE", "/api/v1/jobs/{job_id}"),
     ("GET", "/api/v1/cases/ce5"),
     ("GET", "/api/v1/health"),
+    ("GET", "/ogc/processes/{process_id}"),
+    ("POST", "/ogc/processes/{process_id}/execution"),
+    ("GET", "/ogc/jobs"),
+    ("GET", "/ogc/jobs/{job_id}"),
+    ("GET", "/ogc/jobs/{job_id}/results"),
+    ("DELETE", "/ogc/jobs/{job_id}"),
 ]
 
 

@@ -123,15 +123,15 @@ class Stack:
         wait_http(self.api_url + "/api/v1/health", self.procs[-1], timeout_s)
         return self.api_url
 
-    def start_worker(self, concurrency: int = 1, label: str = "w", timeout_s: float = 60.0) -> Proc:
-        """A Celery worker on this stack's queue, returned once it is consuming."""
+    def start_worker(self, concurrency: int = 1, label: str = "w", timeout_s: float = 60.0, **env: str) -> Proc:
+        """A Celery worker on this stack's queue, returned once it is consuming (``env``: more variables)."""
         args = [
             sys.executable, "-m", "celery", "-A", "worker.celery_app", "worker",
             "--pool", "prefork", "--concurrency", str(concurrency), "--queues", self.queue,
             "--hostname", f"{label}-{uuid.uuid4().hex[:6]}@%h",
             "--without-gossip", "--without-mingle", "--without-heartbeat", "--loglevel", "INFO",
         ]  # fmt: skip
-        proc = self._spawn(args, f"worker-{label}-{len(self.procs)}.log")
+        proc = self._spawn(args, f"worker-{label}-{len(self.procs)}.log", {**self.env(), **env} if env else None)
         deadline = time.monotonic() + timeout_s
         while " ready." not in proc.log():
             if not proc.alive():
