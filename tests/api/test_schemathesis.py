@@ -46,7 +46,9 @@ def test_every_service_operation_is_covered(api_schema: Any) -> None:
 
 # Negative generation needs something to break: the health probe and the case take no input.
 RUNS = [(m, p, GenerationMode.POSITIVE) for m, p in OPERATIONS] + [
-    (m, p, GenerationMode.NEGATIVE) for m, p in OPERATIONS if p not in ("/api/v1/health", "/api/v1/cases/ce5")
+    (m, p, GenerationMode.NEGATIVE)
+    for m, p in OPERATIONS
+    if p not in ("/api/v1/health", "/api/v1/cases/ce5", "/ogc/processes/{process_id}")  # any string is valid there
 ]
 
 
