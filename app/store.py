@@ -500,6 +500,16 @@ class JobStore:
             ).one()
         return JobRecord(**{**record.__dict__, "spec": spec, "result": result, "summary": summary})
 
+    def get_jobs(self, job_ids: Sequence[str]) -> list[JobRecord]:
+        """Status records (no spec, result or summary) of many jobs in one query; unknown ids are left out."""
+        ids = [i for i in job_ids if is_job_id(i)]
+        records: list[JobRecord] = []
+        with self.engine.connect() as conn:
+            for start in range(0, len(ids), 500):
+                rows = conn.execute(select(*_LIGHT_COLUMNS).where(JobRow.id.in_(ids[start : start + 500]))).all()
+                records.extend(_record_from_light(row) for row in rows)
+        return records
+
     def get_spec(self, job_id: str) -> dict[str, Any] | None:
         with self._session() as session:
             return session.execute(select(JobRow.spec).where(JobRow.id == job_id)).scalar_one_or_none()

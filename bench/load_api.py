@@ -8,6 +8,7 @@ computing throughout, and then runs the clients against that job's status. Print
     python bench/load_api.py --think-ms 100       # each client polls every 100 ms (asyncio client)
     python bench/load_api.py --status-cache-ttl 0 # without the status micro-cache
     python bench/load_api.py --url http://host:8000 --job-id ID   # an existing server
+    python bench/load_api.py --per-job            # each client polls a job of its own (100 jobs)
 
 Back-to-back clients are wrk's (Debian package `wrk`, one thread): written in C it costs a fraction
 of the server's CPU per request, which matters on a 2-core machine that also runs the server and
@@ -145,20 +146,23 @@ async def client_loop(
 
 
 async def run_load(
-    url: str, job_id: str, clients: int, duration_s: float, warmup_s: float, think_s: float
+    url: str, job_ids: list[str], clients: int, duration_s: float, warmup_s: float, think_s: float
 ) -> dict[str, Any]:
+    """Client k polls job ``job_ids[k % len(job_ids)]``."""
     from urllib.parse import urlsplit
 
     parts = urlsplit(url)
     host, port = parts.hostname or "127.0.0.1", parts.port or 80
-    path = f"/api/v1/jobs/{job_id}"
     start = time.perf_counter()
     record_from = start + warmup_s
     stop_at = record_from + duration_s
     latencies: list[float] = []
     errors: list[str] = []
     await asyncio.gather(
-        *(client_loop(host, port, path, stop_at, record_from, think_s, latencies, errors) for _ in range(clients))
+        *(
+            client_loop(host, port, path, stop_at, record_from, think_s, latencies, errors)
+            for path in (f"/api/v1/jobs/{job_ids[k % len(job_ids)]}" for k in range(clients))
+        )
     )
     lat_ms = sorted(x * 1000 for x in latencies)
     if not lat_ms:
@@ -191,11 +195,36 @@ def _wrk_ms(text: str) -> float:
     raise ValueError(f"not a wrk duration: {text!r}")
 
 
-def run_wrk(url: str, job_id: str, clients: int, duration_s: float, threads: int = 1) -> dict[str, Any]:
-    """One closed-loop wrk run (each connection sends its next request as soon as it has an answer)."""
-    target = f"{url}/api/v1/jobs/{job_id}"
-    cmd = ["wrk", f"-t{threads}", f"-c{clients}", f"-d{duration_s:g}s", "--latency", "--timeout", "5s", target]
-    out = subprocess.run(cmd, capture_output=True, text=True, check=True, timeout=duration_s + 60).stdout
+WRK_ROTATE = """\
+paths = {%s}
+i = 0
+request = function()
+  i = i %% #paths + 1
+  return wrk.format("GET", paths[i])
+end
+"""
+
+
+def run_wrk(url: str, job_ids: list[str], clients: int, duration_s: float, threads: int = 1) -> dict[str, Any]:
+    """One closed-loop wrk run (each connection sends its next request as soon as it has an answer).
+
+    With several jobs, successive requests cycle through them (a wrk script): wrk cannot pin a
+    connection to a path, but the server sees as many distinct jobs polled as there are ids.
+    """
+    target = f"{url}/api/v1/jobs/{job_ids[0]}"
+    cmd = ["wrk", f"-t{threads}", f"-c{clients}", f"-d{duration_s:g}s", "--latency", "--timeout", "5s"]
+    script: Path | None = None
+    if len(job_ids) > 1:
+        fd, name = tempfile.mkstemp(suffix=".lua")
+        script = Path(name)
+        with os.fdopen(fd, "w") as out_file:
+            out_file.write(WRK_ROTATE % ", ".join(f'"/api/v1/jobs/{j}"' for j in job_ids))
+        cmd += ["-s", str(script)]
+    try:
+        out = subprocess.run([*cmd, target], capture_output=True, text=True, check=True, timeout=duration_s + 60).stdout
+    finally:
+        if script is not None:
+            script.unlink()
     result: dict[str, Any] = {"errors": 0}
     lines = out.splitlines()
     for i, line in enumerate(lines):
@@ -248,6 +277,7 @@ def main() -> None:
     parser.add_argument("--status-cache-ttl", type=float, default=None, help="TUBES_STATUS_CACHE_TTL_S of the server")
     parser.add_argument("--worker-concurrency", type=int, default=None, help="embedded worker processes")
     parser.add_argument("--mc-n", type=int, default=200_000, help="Monte Carlo runs of the busy job")
+    parser.add_argument("--per-job", action="store_true", help="each client polls a job of its own (queued)")
     args = parser.parse_args()
 
     client = args.client
@@ -269,17 +299,27 @@ def main() -> None:
                 if time.monotonic() > deadline:
                     raise RuntimeError("the busy job never started")
                 time.sleep(0.2)
+        job_ids = [job_id]
+        if args.per_job:
+            # Queued behind the busy job: each client's own job, none of them cached for another.
+            case = http_json("GET", url + "/api/v1/cases/ce5")
+            case["job"] = {"n": args.mc_n, "seed": 2}
+            job_ids = [
+                http_json("POST", url + "/api/v1/jobs", {"kind": "montecarlo", "spec": case}, key)["id"]
+                for _ in range(args.clients)
+            ]
         stalls = wake_up_stalls()
         runs = []
         for _ in range(args.repeat):
             if client == "wrk":
-                run_wrk(url, job_id, args.clients, args.warmup)  # warm-up, not recorded
-                runs.append(run_wrk(url, job_id, args.clients, args.duration))
+                run_wrk(url, job_ids, args.clients, args.warmup)  # warm-up, not recorded
+                runs.append(run_wrk(url, job_ids, args.clients, args.duration))
             else:
-                runs.append(_run_asyncio(url, job_id, args))
+                runs.append(_run_asyncio(url, job_ids, args))
         job = http_json("GET", f"{url}/api/v1/jobs/{job_id}")
         if service is not None and key:
-            http_json("DELETE", f"{url}/api/v1/jobs/{job_id}", key=key)
+            for jid in dict.fromkeys([job_id, *job_ids]):
+                http_json("DELETE", f"{url}/api/v1/jobs/{jid}", key=key)
     finally:
         if service is not None:
             service.stop()
@@ -289,6 +329,7 @@ def main() -> None:
                 "benchmark": "api_latency",
                 "endpoint": "GET /api/v1/jobs/{id}",
                 "clients": args.clients,
+                "jobs_polled": len(job_ids),
                 "think_ms": args.think_ms,
                 "client": "wrk, 1 thread" if client == "wrk" else "asyncio (uvloop), 1 process",
                 "duration_s": args.duration,
@@ -315,8 +356,8 @@ def main() -> None:
     )
 
 
-def _run_asyncio(url: str, job_id: str, args: argparse.Namespace) -> dict[str, Any]:
-    load = run_load(url, job_id, args.clients, args.duration, args.warmup, args.think_ms / 1000)
+def _run_asyncio(url: str, job_ids: list[str], args: argparse.Namespace) -> dict[str, Any]:
+    load = run_load(url, job_ids, args.clients, args.duration, args.warmup, args.think_ms / 1000)
     try:  # uvloop (a uvicorn[standard] dependency) halves the client's own CPU per request
         import uvloop
 

@@ -1,10 +1,11 @@
-"""Server-sent events of a job's status: one store read per watched job and interval, per process.
+"""Server-sent events of a job's status, and the refresh that keeps polled jobs' status fresh.
 
-Each API process keeps a :class:`JobWatcher`. The first subscriber to a job starts a poll of the
-store every ``TUBES_EVENTS_INTERVAL_S`` (0.25 s) in a thread; every subscriber of that job in this
-process shares it, and so do status polls, since each read also refreshes the status cache. With
-several API processes each watches for its own subscribers: no broker is needed (the embedded
-deployment has none), and a store read per job per interval is cheap beside a hundred polls.
+Each API process keeps a :class:`JobWatcher`: every ``TUBES_EVENTS_INTERVAL_S`` (0.25 s) it reads,
+in one query in a thread, the jobs that have subscribers in this process and the active jobs
+polled lately, and puts their answers in the status cache. Every subscriber of a job in this
+process shares that read, and so do status polls. With several API processes each watches for its
+own subscribers: no broker is needed (the embedded deployment has none), and a few queries a
+second are cheap beside a hundred polls.
 
 An event goes out when the job's ``version`` moves (a change a client can see: status, stage,
 progress), with that version as its id. A subscriber who falls behind is sent the newest state,
@@ -41,31 +42,43 @@ class Subscriber:
 class _Watch:
     subscribers: set[Subscriber] = field(default_factory=set)
     last: JobRecord | None = None
-    task: asyncio.Task[None] | None = None
 
 
 class JobWatcher:
-    """Polls the store for the jobs that have subscribers in this process and wakes them on a change."""
+    """Keeps this process's view of active jobs fresh: one batched store read per interval.
 
-    def __init__(self, store: JobStore, cache: StatusCache, interval_s: float) -> None:
+    It reads, in one query, every job that has event subscribers here and every active job whose
+    status was polled lately (the status cache's hot entries), puts each answer in the status
+    cache, and wakes the subscribers of a job whose version moved. A hundred dashboards polling a
+    hundred jobs then cost a few queries a second, not four hundred requests through the app.
+    """
+
+    def __init__(self, store: JobStore, cache: StatusCache, interval_s: float, hot_idle_s: float = 10.0) -> None:
         self.store = store
         self.cache = cache
         self.interval_s = interval_s
+        self.hot_idle_s = hot_idle_s
         self._watches: dict[str, _Watch] = {}
+        self._task: asyncio.Task[None] | None = None
+        self._wake = asyncio.Event()
         self.reads = 0
 
+    def start(self) -> None:
+        """Start the refresh loop on the running event loop (idempotent)."""
+        if self._task is None:
+            self._task = asyncio.get_running_loop().create_task(self._run())
+
     def subscribe(self, job_id: str, first: JobRecord | None = None) -> Subscriber:
-        """Join the watch of ``job_id`` (starting it); ``first`` is a record the caller just read."""
-        watch = self._watches.get(job_id)
-        if watch is None:
-            watch = self._watches[job_id] = _Watch(last=first)
-            watch.task = asyncio.get_running_loop().create_task(self._poll(job_id, watch))
-        elif first is not None and (watch.last is None or first.version > watch.last.version):
+        """Join the watch of ``job_id``; ``first`` is a record the caller just read."""
+        self.start()
+        watch = self._watches.setdefault(job_id, _Watch())
+        if first is not None and (watch.last is None or first.version > watch.last.version):
             watch.last = first
         sub = Subscriber(job_id)
         watch.subscribers.add(sub)
         if watch.last is not None:
             sub.changed.set()
+        self._wake.set()
         return sub
 
     def unsubscribe(self, sub: Subscriber) -> None:
@@ -75,42 +88,52 @@ class JobWatcher:
         watch.subscribers.discard(sub)
         if not watch.subscribers:
             del self._watches[sub.job_id]
-            if watch.task is not None:
-                watch.task.cancel()
 
     def latest(self, job_id: str) -> JobRecord | None:
         watch = self._watches.get(job_id)
         return watch.last if watch else None
 
-    async def _poll(self, job_id: str, watch: _Watch) -> None:
-        while watch.subscribers:
-            read_at = time.monotonic()
+    async def _run(self) -> None:
+        while True:
+            started = time.monotonic()
             try:
-                record = await run_in_threadpool(self.store.get_job, job_id, full=False)
-                self.reads += 1
+                await self.refresh()
             except Exception as exc:  # an outage: keep the streams open and try again
                 if not is_outage(exc):
-                    log.exception("event watch of job %s failed", job_id)
-                record = None
-            if record is not None and (watch.last is None or record.version != watch.last.version
-                                       or record.status != watch.last.status):  # fmt: skip
+                    log.exception("status refresh failed")
+            self._wake.clear()
+            left_s = self.interval_s - (time.monotonic() - started)
+            if left_s > 0:
+                with contextlib.suppress(TimeoutError):
+                    await asyncio.wait_for(self._wake.wait(), timeout=left_s)
+
+    async def refresh(self) -> None:
+        """One round: read the watched and hot jobs, refresh the cache, wake who has news."""
+        watched = [job_id for job_id, w in self._watches.items() if w.last is None or w.last.status not in FINAL]
+        ids = list(dict.fromkeys([*watched, *self.cache.hot(self.hot_idle_s)]))
+        if not ids:
+            return
+        read_at = time.monotonic()
+        records = await run_in_threadpool(self.store.get_jobs, ids)
+        self.reads += 1
+        for record in records:
+            body = JobPublic.from_record(record).model_dump_json().encode()
+            self.cache.put(record.id, body, read_at, record.team, final=record.status in FINAL)
+            watch = self._watches.get(record.id)
+            if watch is not None and (
+                watch.last is None or record.version != watch.last.version or record.status != watch.last.status
+            ):
                 watch.last = record
-                body = JobPublic.from_record(record).model_dump_json().encode()
-                self.cache.put(job_id, body, read_at, record.team)
                 for sub in watch.subscribers:
                     sub.changed.set()
-            if record is not None and record.status in FINAL:
-                return  # nothing changes any more; subscribers end on this state
-            await asyncio.sleep(max(0.0, self.interval_s - (time.monotonic() - read_at)))
 
     async def close(self) -> None:
-        tasks = [w.task for w in self._watches.values() if w.task is not None]
         self._watches.clear()
-        for task in tasks:
-            task.cancel()
-        for task in tasks:
+        if self._task is not None:
+            self._task.cancel()
             with contextlib.suppress(asyncio.CancelledError, Exception):
-                await task
+                await self._task
+            self._task = None
 
 
 def format_event(record: JobRecord) -> str:

@@ -79,6 +79,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         gc.collect()
         gc.freeze()
         sweeper.start()
+        if settings.status_cache_ttl_s > 0:
+            state.watcher.start()  # keeps polled jobs' cached status fresh (and feeds the event streams)
         try:
             yield
         finally:
@@ -105,7 +107,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     state.keyring = KeyRing(settings.api_keys, settings.api_keys_file)
     state.case_cache = {}
     state.status_cache = StatusCache(settings.status_cache_ttl_s)
-    state.watcher = JobWatcher(store, state.status_cache, settings.events_interval_s)
+    # Refresh a little more often than the cache's TTL, so a polled job's entry is renewed before
+    # it expires and polls keep hitting the cache.
+    refresh_s = min(settings.events_interval_s, 0.8 * settings.status_cache_ttl_s or settings.events_interval_s)
+    state.watcher = JobWatcher(store, state.status_cache, refresh_s)
 
     # Added before CORS, so that CORS wraps it and cached answers carry the CORS headers too.
     app.add_middleware(

@@ -39,6 +39,8 @@ class _Entry:
     body: bytes | None  # None: dropped by a write (reads started before ``read_at`` are refused)
     read_at: float  # time.monotonic() when the store read that produced ``body`` started
     team: str | None = None  # the job's team: a hit is served only to a reader who sees it
+    final: bool = False  # a finished job's answer never changes: served until evicted
+    used_at: float = 0.0  # last hit: the refresher keeps recently polled active jobs fresh
     refreshing_since: float | None = None
 
 
@@ -76,7 +78,8 @@ class StatusCache:
         if not any_team and (entry.team or DEFAULT_TEAM) != team:
             return None
         now = time.monotonic()
-        if now < entry.read_at + self.ttl_s:
+        entry.used_at = now
+        if entry.final or now < entry.read_at + self.ttl_s:
             self.hits += 1
             return entry.body
         if entry.refreshing_since is not None and now < entry.refreshing_since + self.max_refresh_s:
@@ -85,14 +88,24 @@ class StatusCache:
         entry.refreshing_since = now  # this caller refreshes it
         return None
 
-    def put(self, job_id: str, body: bytes, read_at: float, team: str | None = None) -> None:
-        """Store a body read at ``read_at``; an older read never replaces a newer one."""
+    def put(self, job_id: str, body: bytes, read_at: float, team: str | None = None, final: bool = False) -> None:
+        """Store a body read at ``read_at`` (``final``: of a finished job); an older read never replaces a newer one."""
         if not self.enabled:
             return
         entry = self._entries.get(job_id)
         if entry is not None and entry.read_at > read_at:
             return
-        self._store(job_id, _Entry(body, read_at, team))
+        used_at = entry.used_at if entry is not None else time.monotonic()
+        self._store(job_id, _Entry(body, read_at, team, final, used_at))
+
+    def hot(self, idle_s: float) -> list[str]:
+        """Active jobs whose answer was served within ``idle_s``: worth refreshing ahead of the next poll."""
+        since = time.monotonic() - idle_s
+        return [
+            job_id
+            for job_id, e in self._entries.items()
+            if e.body is not None and not e.final and e.used_at >= since
+        ]
 
     def invalidate(self, job_id: str) -> None:
         """Drop the job's answer after a write: the next poll reads the store, and a read that

@@ -15,6 +15,7 @@ from app.api import formats
 from app.api.deps import JobId, ReaderDep, ServiceDep, SettingsDep, StoreDep, WriterDep, find_job
 from app.jobs import preflight
 from app.schemas.jobs import JobCreate, JobKind, JobPublic, JobsPublic, JobStatus, Message, ResultFormat
+from app.store import FINAL
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 
@@ -103,7 +104,7 @@ async def get_job(job_id: JobId, request: Request, reader: ReaderDep) -> Respons
     if record is None:
         raise HTTPException(404, f"no job with id {job_id!r}")
     body = JobPublic.from_record(record).model_dump_json().encode()
-    state.status_cache.put(job_id, body, read_at, record.team)
+    state.status_cache.put(job_id, body, read_at, record.team, final=record.status in FINAL)
     return Response(body, media_type="application/json")
 
 
