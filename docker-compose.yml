@@ -17,6 +17,8 @@ x-tubes-environment: &tubes-environment
   DATABASE_URL: ${DATABASE_URL:-sqlite:////data/tubes.sqlite}
   TUBES_DATA_DIR: /data
   TUBES_API_KEYS: ${TUBES_API_KEYS:-}
+  # A keys file (team:key[:admin] per line) re-read on change, e.g. mounted at /data/keys.
+  TUBES_API_KEYS_FILE: ${TUBES_API_KEYS_FILE:-}
   TUBES_MAX_BUDGET: ${TUBES_MAX_BUDGET:-2000000}
   TUBES_CORS_ORIGINS: ${TUBES_CORS_ORIGINS:-}
   TUBES_QUEUE: tubes

@@ -103,6 +103,12 @@ class Settings(BaseSettings):
     def _lists_from_commas(cls, value: Any) -> Any:
         return _split_commas(value)
 
+    @field_validator("api_keys_file", mode="before")
+    @classmethod
+    def _empty_is_none(cls, value: Any) -> Any:
+        # Compose files pass unset variables through as "": that means no file, not the current directory.
+        return None if isinstance(value, str) and not value.strip() else value
+
     @field_validator("api_keys")
     @classmethod
     def _key_entries(cls, value: list[str]) -> list[str]:

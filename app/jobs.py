@@ -243,6 +243,7 @@ class JobService:
         self.settings = settings
         self.store = store
         self.celery = celery
+        self._sweeps = 0
 
     def submit(
         self,
@@ -325,6 +326,9 @@ class JobService:
         for job_id, idx, task_id in parts:
             self._resend_part(job_id, idx, task_id)
         unassembled = self.store.sweep_unassembled(stale_after_s=self.settings.heartbeat_timeout_s)
+        self._sweeps += 1
+        if self._sweeps % 1000 == 1:
+            self.store.prune_workers()  # rows of workers gone for a day
         for job_id in unassembled:
             self._resend_assembly(job_id)
         if sent or parts or unassembled:

@@ -32,6 +32,7 @@ from sqlalchemy import (
     bindparam,
     case,
     create_engine,
+    delete,
     event,
     func,
     select,
@@ -943,7 +944,7 @@ class JobStore:
     def worker_gone(self, instance: str) -> None:
         """A worker that stops cleanly says so (what it had received was handed back to the broker)."""
         with self._session() as session:
-            session.execute(WorkerRow.__table__.delete().where(WorkerRow.instance == instance))
+            session.execute(delete(WorkerRow).where(WorkerRow.instance == instance))
 
     def live_workers(self, timeout_s: float) -> list[tuple[str, str]]:
         """(instance, hostname) of the workers whose heartbeat is fresher than ``timeout_s``."""
@@ -957,7 +958,7 @@ class JobStore:
     def prune_workers(self, older_than_s: float = 86400.0) -> None:
         cutoff = utcnow() - timedelta(seconds=older_than_s)
         with self._session() as session:
-            session.execute(WorkerRow.__table__.delete().where(WorkerRow.heartbeat_at < cutoff))
+            session.execute(delete(WorkerRow).where(WorkerRow.heartbeat_at < cutoff))
 
     def record_receipts(self, receipts: Sequence[tuple[str, int | None, str]]) -> None:
         """Note which worker instance took each message: (job id, part index or None, instance).

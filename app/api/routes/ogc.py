@@ -162,8 +162,9 @@ def jobs(
     if kinds == [] or statuses == []:
         records = []  # asked only for values that do not exist
     else:
-        for kind in kinds or [None]:
-            for st in statuses or [None]:
+        any_value: list[str | None] = [None]
+        for kind in kinds or any_value:
+            for st in statuses or any_value:
                 page, _ = store.list_jobs(status=st, kind=kind, team=team, limit=limit)
                 records.extend(page)
         records.sort(key=lambda r: (r.created_at, r.id), reverse=True)
