@@ -11,15 +11,17 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
 RUN useradd --create-home --uid 1000 tubes && mkdir /data && chown tubes /data
 WORKDIR /srv/tubes
 
-# Dependencies first, so that a code change does not reinstall numpy, numba and friends.
-COPY pyproject.toml README.md ./
-RUN mkdir app worker && touch app/__init__.py worker/__init__.py && pip install . && pip uninstall -y reachable-tubes
+# Dependencies first, so that a code change does not reinstall numpy, numba and friends: exactly
+# the service lock (the versions the tests ran, every file checked against its sha256).
+COPY requirements/service.lock requirements/service.lock
+RUN pip install --require-hashes --no-deps -r requirements/service.lock
 
+COPY pyproject.toml README.md ./
 COPY app ./app
 COPY worker ./worker
 COPY web ./web
-# Editable: the map router serves web/ from next to the package.
-RUN pip install --no-deps -e .
+# Editable: the map router serves web/ from next to the package. The lock's setuptools builds it.
+RUN pip install --no-deps --no-build-isolation -e .
 
 USER tubes
 VOLUME ["/data"]
