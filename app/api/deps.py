@@ -97,7 +97,7 @@ def find_job(store: JobStore, job_id: str, reader: Principal | None, *, full: bo
 
 
 JobId = Annotated[
-    str, Path(description="The job id returned by POST /jobs (a UUID; anything else is a 404).", max_length=4096)
+    str, Path(description="The job id returned by POST /jobs (a UUID; anything else is a 404).")
 ]
 
 

@@ -12,7 +12,7 @@ from api_support import AUTH
 from fastapi.testclient import TestClient
 
 BAD_IDS = ["%00", "abc%00def", "x", "00000000-0000-4000-8000-00000000000%00", "%FF%FE", "..%2F..", "A" * 300,
-           "00000000-0000-4000-8000-00000000000G", "{00000000-0000-4000-8000-000000000000}"]  # fmt: skip
+           "00000000-0000-4000-8000-00000000000G", "{00000000-0000-4000-8000-000000000000}", "B" * 5000]  # fmt: skip
 ROUTES = [
     ("GET", "/api/v1/jobs/{}"),
     ("GET", "/api/v1/jobs/{}/result"),

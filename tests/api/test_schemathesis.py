@@ -45,10 +45,20 @@ def test_every_service_operation_is_covered(api_schema: Any) -> None:
 
 
 # Negative generation needs something to break: the health probe and the case take no input.
+NOTHING_NEGATIVE = {
+    ("GET", "/api/v1/health"),
+    ("GET", "/api/v1/cases/ce5"),
+    ("GET", "/api/v1/jobs/{job_id}"),
+    ("GET", "/ogc/processes/{process_id}"),
+    ("GET", "/ogc/jobs/{job_id}"),
+    ("GET", "/ogc/jobs/{job_id}/results"),
+}
 RUNS = [(m, p, GenerationMode.POSITIVE) for m, p in OPERATIONS] + [
     (m, p, GenerationMode.NEGATIVE)
     for m, p in OPERATIONS
-    if p not in ("/api/v1/health", "/api/v1/cases/ce5", "/ogc/processes/{process_id}")  # any string is valid there
+    # Nothing to break where the only input is a path string: any id is a valid request (a non-UUID
+    # is a 404, tests/api/test_faults.py), as is any process name.
+    if (m, p) not in NOTHING_NEGATIVE
 ]
 
 
