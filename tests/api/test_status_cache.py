@@ -80,7 +80,9 @@ def test_a_poll_within_the_ttl_is_the_cached_answer_and_a_later_one_is_fresh(
 
     hits = client.app.state.status_cache.hits  # type: ignore[attr-defined]
     second = client.get(f"/api/v1/jobs/{job_id}")
-    assert second.content == first.content  # served from the cache: the worker's change is not seen yet
+    # Served from the cache: the first answer, or already the worker's change if the app's batched
+    # refresh of polled jobs (every 0.25 s here) ran in between; never a request through the route.
+    assert second.json()["status"] in ("queued", "running")
     assert second.headers["content-type"] == "application/json"
     assert client.app.state.status_cache.hits == hits + 1  # type: ignore[attr-defined]
 
@@ -136,3 +138,24 @@ def test_a_zero_ttl_turns_the_cache_off(make_client: Any, ce5: dict[str, Any]) -
     _run_as_worker(client, job_id, 0.25)
     assert client.get(f"/api/v1/jobs/{job_id}").json()["progress"] == 0.25
     assert client.app.state.status_cache.hits == 0  # type: ignore[attr-defined]
+
+
+def test_a_polled_active_job_is_refreshed_for_the_next_poll_by_one_batched_read(
+    make_client: Any, ce5: dict[str, Any]
+) -> None:
+    client = make_client(status_cache_ttl_s=2.0, events_interval_s=0.1)
+    ids = [_submit(client, ce5) for _ in range(3)]
+    for job_id in ids:
+        assert client.get(f"/api/v1/jobs/{job_id}").json()["status"] == "queued"
+    watcher = client.app.state.watcher  # type: ignore[attr-defined]
+    reads = watcher.reads
+    for job_id in ids:
+        _run_as_worker(client, job_id, 0.3)
+    time.sleep(0.5)  # several refresh rounds, far less than the 2 s TTL
+    hits = client.app.state.status_cache.hits  # type: ignore[attr-defined]
+    for job_id in ids:
+        polled = client.get(f"/api/v1/jobs/{job_id}").json()
+        assert polled["status"] == "running" and polled["progress"] == 0.3
+    assert client.app.state.status_cache.hits == hits + 3  # type: ignore[attr-defined]  # none went to the route
+    rounds = watcher.reads - reads
+    assert 2 <= rounds <= 10, rounds  # one query per round for all three jobs, not one per job and poll
