@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+import uuid
 from pathlib import Path
 from typing import Any
 
@@ -255,7 +256,7 @@ def test_job_list_progress_bar_follows_the_running_job(
 
     pg, _ = page
     store = JobStore(live_server.store_url)
-    job_id = "web-progress-" + seeded.running[:8]
+    job_id = str(uuid.uuid4())  # job ids are UUIDs: anything else is a 404 on every job route
     store.create_job(job_id, "tube", {"name": "ce5"})
     store.claim(job_id, "web-tests", stale_after_s=3600, max_attempts=3)
     store.report_progress(job_id, 0.25, "generation 25")

@@ -59,10 +59,14 @@ def _api_calls_during_outage(stack: Stack, job_id: str, spec: dict[str, Any]) ->
     return seen
 
 
+# "patient": the worker's store waits the outage out; "hands back": it gives up after 1 s and the
+# task goes back to the queue unacknowledged (celery Reject, requeue), again and again until it is over.
+@pytest.mark.parametrize("db_retry_s", ["300", "1"], ids=["patient", "hands back"])
 def test_a_database_outage_loses_no_task_and_answers_503(
-    private_pg: PrivatePostgres, make_stack: Any, redis_url: str, ce5: dict[str, Any]
+    private_pg: PrivatePostgres, make_stack: Any, redis_url: str, ce5: dict[str, Any], db_retry_s: str
 ) -> None:
-    stack: Stack = make_stack(private_pg.url, redis_url)  # the queued-job re-send stays at 600 s
+    # The queued-job re-send stays at its default, 600 s: it must not be what saves the jobs.
+    stack: Stack = make_stack(private_pg.url, redis_url, TUBES_WORKER_DB_RETRY_S=db_retry_s)
     worker = stack.start_worker(concurrency=1)
     stack.start_api()
     with stack.client() as http:
