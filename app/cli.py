@@ -8,7 +8,7 @@ import typer
 
 # Each module in app.commands exposes `register(app: typer.Typer) -> None`. Missing modules are
 # skipped so that a partial checkout still gives a working CLI for what is there.
-_COMMAND_MODULES = ("case", "uncertainty", "tube", "serve")
+_COMMAND_MODULES = ("case", "uncertainty", "tube", "serve", "wind")
 
 
 def build_app() -> typer.Typer:

@@ -19,7 +19,7 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.middleware.cors import CORSMiddleware
 
 from app.api import errors, openapi
-from app.api.routes import cases, health, jobs
+from app.api.routes import cases, health, jobs, winds
 from app.api.status_cache import StatusCache, StatusCacheMiddleware
 from app.config import Settings, ensure_api_keys, get_settings
 from app.jobs import JobService, Sweeper, make_celery
@@ -124,6 +124,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(jobs.router, prefix=API_PREFIX)
     app.include_router(cases.router, prefix=API_PREFIX)
     app.include_router(health.router, prefix=API_PREFIX)
+    app.include_router(winds.router, prefix=API_PREFIX)
     # /health at the root too, for load balancers and container health checks.
     app.add_api_route("/health", health.health, include_in_schema=False)
     _include_web(app)
