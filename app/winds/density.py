@@ -19,7 +19,7 @@ k = rho(z_t) / rho_USSA76(z_t), and the scaling tapers linearly to none over `ta
 rho(z) = rho_USSA76(z) [1 + (k - 1) max(0, 1 - (z - z_t) / taper_m)]; temperature the same way with
 its offset. The profile continues on a 250 m grid to `ceiling_m` (40 km), so an engine that holds
 the end value never holds a tropospheric density aloft, and linear interpolation between the rows
-is within 0.02 % of the exponential. Below the lowest level, down to the ground when that is lower,
+is within 0.03 % of the exponential. Below the lowest level, down to the ground when that is lower,
 the ratio at the lowest level is held. Both are recorded in provenance as extrapolated.
 """
 

@@ -242,6 +242,28 @@ def _read(ds: Any, var: str, picks: dict[str, _Bracket], order: list[str], sourc
     return block
 
 
+# What each variable's `units` may say (lower case, without spaces, "*", "^" and "."), and what is assumed.
+_UNITS = {
+    "u": (("ms-1", "m/s"), "m/s"),
+    "v": (("ms-1", "m/s"), "m/s"),
+    "t": (("k", "kelvin"), "K"),
+    "z": (("m2s-2", "m/s2"), "m2 s-2"),
+    "gh": (("gpm", "m"), "gpm"),
+    "q": (("kgkg-1", "kg/kg", "1"), "kg/kg"),
+    "r": (("%", "percent"), "%"),
+}
+
+
+def _check_units(ds: Any, key: str, var: str, source: str, prov: Provenance) -> None:
+    raw = str(ds[var].attrs.get("units", ""))
+    unit = raw.lower().translate(str.maketrans("", "", " *^."))
+    accepted, assumed = _UNITS[key]
+    if not unit:
+        prov.warnings.append(f"variable {var} has no units: taken as {assumed}")
+    elif unit not in accepted:
+        raise WindImportError(source, f"variable {var}", f"units {raw!r}; expected {assumed}")
+
+
 def _pressure_pa(ds: Any, level_dim: str, source: str) -> FloatArray:
     coord = ds[level_dim]
     units = str(coord.attrs.get("units", "")).strip().lower()
@@ -362,6 +384,8 @@ def _column(
     for optional in ("t", "q", "r"):
         if names[optional] is not None:
             wanted[optional] = str(names[optional])
+    for key, var in wanted.items():
+        _check_units(ds, key if key != "height" else ("z" if var == names["z"] else "gh"), var, source, prov)
     fields = {key: _read(ds, var, picks, order, source) for key, var in wanted.items()}
     n_members = ds.sizes[member_dim] if member_dim else 1
     fields = {k: v if member_dim else v[None, :] for k, v in fields.items()}
@@ -440,7 +464,7 @@ def _column(
     prov.dataset = {"engine": engine, "members": n_members, **attrs}
     prov.time_utc = iso_z(when)
     prov.location = {"latitude_deg": lat, "longitude_deg": lon}
-    prov.columns_used = [f"{var} ({ds[var].attrs.get('units', '?')})" for var in wanted.values()]
+    prov.columns_used = [f"{var} ({ds[var].attrs.get('units') or '?'})" for var in wanted.values()]
     prov.heights = {
         "in_file": height_text,
         "converted_to": "geometric metres above sea level",

@@ -12,8 +12,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-_CHUNK_BYTES = 1 << 22
-
 
 def sha256_bytes(data: bytes) -> str:
     """Hex SHA-256 of a byte string."""
@@ -21,12 +19,9 @@ def sha256_bytes(data: bytes) -> str:
 
 
 def sha256_file(path: Path) -> str:
-    """Hex SHA-256 of a file, read in 4 MiB chunks (hashlib releases the GIL on each, so it overlaps I/O)."""
-    digest = hashlib.sha256()
+    """Hex SHA-256 of a file, streamed through one small buffer (hashlib releases the GIL as it hashes)."""
     with open(path, "rb") as fh:
-        while chunk := fh.read(_CHUNK_BYTES):
-            digest.update(chunk)
-    return digest.hexdigest()
+        return hashlib.file_digest(fh, "sha256").hexdigest()
 
 
 @dataclass
