@@ -189,18 +189,17 @@ from datetime import UTC, datetime
 from pathlib import Path
 sys.path.insert(0, sys.argv[1])
 from app.winds import ImportOptions, import_file
-from app.winds.grid import GridQuery, read_grid_column
+from app.winds.grid import read_grid_column
 from app.winds.provenance import Provenance, sha256_file
 import xarray, netCDF4  # the libraries' own memory is not the column's
 
 path, repeat = Path(sys.argv[2]), int(sys.argv[3])
 opts = ImportOptions(latitude_deg=42.07, longitude_deg=111.53, time_utc=datetime(2020, 12, 16, 3, tzinfo=UTC))
-query = GridQuery(opts.latitude_deg, opts.longitude_deg, opts.time_utc)
 rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 column, full = [], []
 for _ in range(repeat):
     t0 = time.perf_counter()
-    read_grid_column(path, "netcdf", path.name, Provenance("netcdf", path.name), query)
+    read_grid_column(path, "netcdf", path.name, Provenance("netcdf", path.name), opts)
     column.append(time.perf_counter() - t0)
 rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 for _ in range(repeat):

@@ -6,6 +6,7 @@ expected. Heavy readers (xarray, cfgrib) are imported only when a grid is read.
 """
 
 from app.winds.errors import WindImportError
-from app.winds.importer import FORMATS, ImportOptions, WindImport, detect_format, import_bytes, import_file
+from app.winds.importer import FORMATS, WindImport, detect_format, import_bytes, import_file
+from app.winds.options import ImportOptions
 
 __all__ = ["FORMATS", "ImportOptions", "WindImport", "WindImportError", "detect_format", "import_bytes", "import_file"]

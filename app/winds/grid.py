@@ -39,6 +39,7 @@ import numpy.typing as npt
 from app.engine.atmosphere import G0_MPS2
 from app.winds.errors import WindImportError
 from app.winds.heights import geometric_from_geopotential_m, method_text
+from app.winds.options import ImportOptions
 from app.winds.profile import Profile, speed_direction_from_components
 from app.winds.provenance import Provenance
 from app.winds.times import iso_z, to_datetime64
@@ -62,17 +63,6 @@ _LAT_NAMES = ("latitude", "lat")
 _LON_NAMES = ("longitude", "lon")
 _MEMBER_NAMES = ("number", "member", "realization", "ensemble", "ens")
 _PRESSURE_UNITS = {"hpa": 100.0, "millibar": 100.0, "millibars": 100.0, "mb": 100.0, "mbar": 100.0, "pa": 1.0}
-
-
-@dataclass(frozen=True)
-class GridQuery:
-    """Where and when the column is wanted; None = the grid must have a single one."""
-
-    latitude_deg: float | None = None
-    longitude_deg: float | None = None
-    time_utc: datetime | None = None
-    ground_m: float | None = None
-    deployment_altitude_m: float | None = None
 
 
 @dataclass(frozen=True)
@@ -320,7 +310,7 @@ def rotation_scale_spread(
 
 
 def read_grid_column(
-    path: Path, fmt: str, source: str, prov: Provenance, query: GridQuery
+    path: Path, fmt: str, source: str, prov: Provenance, query: ImportOptions
 ) -> tuple[list[Profile], dict[str, Any] | None]:
     """The column at the query's point and time, per member; and the spread, when there is one.
 
@@ -337,7 +327,7 @@ def read_grid_column(
 
 
 def _column(
-    ds: Any, source: str, prov: Provenance, query: GridQuery, engine: str
+    ds: Any, source: str, prov: Provenance, query: ImportOptions, engine: str
 ) -> tuple[list[Profile], dict[str, Any] | None]:
     names = {c: _find_variable(ds, c) for c in _VARIABLES}
     for need in ("u", "v"):

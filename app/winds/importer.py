@@ -18,41 +18,20 @@ import math
 import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from datetime import datetime
 from pathlib import Path
 from typing import Any
 
 from app.winds.csv_profile import looks_like_csv, read_csv_profile
 from app.winds.density import day_atmosphere
 from app.winds.errors import WindImportError
-from app.winds.grid import GridQuery, looks_like_grid, read_grid_column
+from app.winds.grid import looks_like_grid, read_grid_column
+from app.winds.options import ImportOptions
 from app.winds.profile import CleanProfile, clean_profile
 from app.winds.provenance import Provenance, sha256_bytes, sha256_file
 from app.winds.uwyo import looks_like_uwyo, read_uwyo
 
 FORMATS = ("uwyo", "csv", "netcdf", "grib")
 _EXPECTED = "a University of Wyoming TEXT:LIST sounding, a CSV profile with units in its header, NetCDF or GRIB2"
-
-
-@dataclass(frozen=True)
-class ImportOptions:
-    """What the importer needs beyond the file.
-
-    Attributes
-    ----------
-    format : one of FORMATS, or None to detect it from the content.
-    latitude_deg, longitude_deg, time_utc : the deployment's point and UTC time (grids need them when
-        the file has more than one; a page of several soundings needs the time).
-    ground_m : ground altitude ASL, m (AGL heights; grid levels below it are dropped).
-    deployment_altitude_m : flags data that stop below the deployment; bounds the spread fit.
-    """
-
-    format: str | None = None
-    latitude_deg: float | None = None
-    longitude_deg: float | None = None
-    time_utc: datetime | None = None
-    ground_m: float | None = None
-    deployment_altitude_m: float | None = None
 
 
 @dataclass(frozen=True)
@@ -161,10 +140,7 @@ def _suggested(spread: dict[str, Any] | None) -> list[dict[str, Any]]:
 
 
 def _grid_import(path: Path, fmt: str, source: str, prov: Provenance, options: ImportOptions) -> WindImport:
-    query = GridQuery(
-        options.latitude_deg, options.longitude_deg, options.time_utc, options.ground_m, options.deployment_altitude_m
-    )
-    profiles, spread = read_grid_column(path, fmt, source, prov, query)
+    profiles, spread = read_grid_column(path, fmt, source, prov, options)
     clean = clean_profile(profiles[0], prov, surface_m=options.ground_m, source=source)
     wind, atmosphere = _finish(clean, prov, options)
     if spread is not None:

@@ -69,7 +69,12 @@ def test_a_key_is_needed(client: TestClient, data_dir: Path) -> None:
     [
         (b"", {}, ["body"], "empty body"),
         (b"just some notes\n", {"filename": "notes.txt"}, ["body", "file"], "notes.txt: file: not a known format"),
-        (b"# reference: ASL geometric\naltitude_m,speed_mps,direction_deg\n0,1,2\n5,x,2\n", {}, ["body", "line 4, column speed_mps"], "not a number"),
+        (
+            b"# reference: ASL geometric\naltitude_m,speed_mps,direction_deg\n0,1,2\n5,x,2\n",
+            {},
+            ["body", "line 4, column speed_mps"],
+            "not a number",
+        ),
         (b"x", {"format": "bufr"}, ["query", "format"], "expected one of"),
         (b"x", {"time": "noon"}, ["query", "time"], "ISO 8601"),
         (b"x", {"lat": 91}, ["query", "lat"], "less than or equal"),
@@ -87,7 +92,9 @@ def test_bad_input_is_a_422_naming_the_place(
 
 def test_grid_errors_over_http(client: TestClient, data_dir: Path) -> None:
     path = data_dir / "gfs_pressure_levels.grib2"
-    res = client.post(URL, content=path.read_bytes(), params={"lat": 10, "lon": 111.6, "time": "2020-12-16T13:00Z"}, headers=AUTH)
+    res = client.post(
+        URL, content=path.read_bytes(), params={"lat": 10, "lon": 111.6, "time": "2020-12-16T13:00Z"}, headers=AUTH
+    )
     assert res.status_code == 422
     assert res.json()["detail"][0]["loc"] == ["body", "variable latitude"]
     multipart_without_file = client.post(URL, files={"other": ("a.txt", b"x")}, headers=AUTH)
@@ -95,22 +102,21 @@ def test_grid_errors_over_http(client: TestClient, data_dir: Path) -> None:
     assert multipart_without_file.json()["detail"][0]["loc"] == ["body", "file"]
 
 
-def test_no_generated_request_is_a_server_error(client: TestClient) -> None:
+@pytest.mark.parametrize("mode", ["positive", "negative"])
+def test_no_generated_request_is_a_server_error(client: TestClient, mode: str) -> None:
     import schemathesis
     from hypothesis import HealthCheck, given, settings
     from schemathesis import GenerationMode
     from schemathesis.checks import not_a_server_error
 
-    schema = schemathesis.openapi.from_asgi("/openapi.json", client.app)
-    operation = schema[URL]["POST"]
-    for mode in (GenerationMode.POSITIVE, GenerationMode.NEGATIVE):
-        codes: list[int] = []
+    operation = schemathesis.openapi.from_asgi("/openapi.json", client.app)[URL]["POST"]
+    codes: list[int] = []
 
-        @given(case=operation.as_strategy(generation_mode=mode))
-        @settings(max_examples=25, deadline=None, suppress_health_check=list(HealthCheck), database=None)
-        def run(case: Any) -> None:
-            for headers in (AUTH, {}):
-                codes.append(case.call_and_validate(headers=headers, checks=[not_a_server_error]).status_code)
+    @given(case=operation.as_strategy(generation_mode=GenerationMode(mode)))
+    @settings(max_examples=25, deadline=None, suppress_health_check=list(HealthCheck), database=None)
+    def run(case: Any) -> None:
+        for headers in (AUTH, {}):
+            codes.append(case.call_and_validate(headers=headers, checks=[not_a_server_error]).status_code)
 
-        run()
-        assert codes and max(codes) < 500
+    run()
+    assert codes and max(codes) < 500

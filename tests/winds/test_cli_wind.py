@@ -14,7 +14,9 @@ runner = CliRunner()
 
 def test_import_prints_the_spec_objects(data_dir: Path, tmp_path: Path) -> None:
     out = tmp_path / "wind.json"
-    res = runner.invoke(build_app(), ["wind", "import", str(data_dir / "uwyo_53068_2020121612.html"), "--out", str(out)])
+    res = runner.invoke(
+        build_app(), ["wind", "import", str(data_dir / "uwyo_53068_2020121612.html"), "--out", str(out)]
+    )
     assert res.exit_code == 0, res.output
     printed = json.loads(res.stdout)
     assert set(printed) == {"wind", "atmosphere", "provenance"}
@@ -36,7 +38,9 @@ def test_grid_options_and_errors(data_dir: Path, tmp_path: Path) -> None:
     nc = str(data_dir / "era5_pressure_levels.nc")
     notes = tmp_path / "notes.txt"
     notes.write_text("Winds were light in the morning.\n")
-    ok = runner.invoke(build_app(), ["wind", "import", nc, "--lat", "42.2", "--lon", "111.6", "--time", "2020-12-16T20:00+08:00"])
+    ok = runner.invoke(
+        build_app(), ["wind", "import", nc, "--lat", "42.2", "--lon", "111.6", "--time", "2020-12-16T20:00+08:00"]
+    )
     assert ok.exit_code == 0, ok.output
     assert json.loads(ok.stdout)["provenance"]["time_utc"] == "2020-12-16T12:00:00Z"
     for args, words in (

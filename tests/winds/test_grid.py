@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import tracemalloc
 from datetime import UTC, datetime
 from pathlib import Path
@@ -40,12 +39,22 @@ def _check_column(result: dict[str, Any], expected: dict[str, np.ndarray], keep:
     assert np.array(atm["temperature_k"])[at_levels] == pytest.approx(expected["t"][keep], abs=2e-3)
 
 
-def test_era5_column_is_bilinear_in_space_and_linear_in_time(data_dir: Path, make_data: ModuleType) -> None:
-    when = datetime(2020, 12, 16, 14, tzinfo=UTC)
-    result = import_file(
-        data_dir / "era5_pressure_levels.nc", ImportOptions(latitude_deg=42.1, longitude_deg=111.6, time_utc=when)
-    ).to_dict()
-    _check_column(result, _expected(make_data, 42.1, 111.6, 14.0))
+def _era5(data_dir: Path, lat: float, lon: float, hour: int) -> dict[str, Any]:
+    when = datetime(2020, 12, 16, hour, tzinfo=UTC)
+    opts = ImportOptions(latitude_deg=lat, longitude_deg=lon, time_utc=when)
+    return import_file(data_dir / "era5_pressure_levels.nc", opts).to_dict()
+
+
+# Inside a cell between the two times; and the grid's last row and column at a file time (weights 1).
+@pytest.mark.parametrize(("lat", "lon", "hour"), [(42.1, 111.6, 14), (41.5, 112.0, 18)])
+def test_era5_column_is_bilinear_in_space_and_linear_in_time(
+    data_dir: Path, make_data: ModuleType, lat: float, lon: float, hour: int
+) -> None:
+    _check_column(_era5(data_dir, lat, lon, hour), _expected(make_data, lat, lon, float(hour)))
+
+
+def test_era5_provenance(data_dir: Path) -> None:
+    result = _era5(data_dir, 42.1, 111.6, 14)
     prov = result["provenance"]
     assert prov["time_utc"] == "2020-12-16T14:00:00Z"
     assert prov["location"] == {"latitude_deg": 42.1, "longitude_deg": 111.6}
@@ -222,13 +231,3 @@ def test_grid_errors_name_the_variable(data_dir: Path, tmp_path: Path, make_data
             import_file(path, opts)
         assert (err.value.source, err.value.where) == (path.name, where)
         assert words in err.value.message, err.value.message
-
-
-def test_points_on_the_grid_need_no_neighbours(data_dir: Path, make_data: ModuleType) -> None:
-    # The last row and column of the grid, at a file time: weights 1, nothing outside read.
-    when = datetime(2020, 12, 16, 18, tzinfo=UTC)
-    result = import_file(
-        data_dir / "era5_pressure_levels.nc", ImportOptions(latitude_deg=41.5, longitude_deg=112.0, time_utc=when)
-    ).to_dict()
-    _check_column(result, _expected(make_data, 41.5, 112.0, 18.0))
-    assert math.isfinite(result["wind"]["speed_mps"][0])
