@@ -29,7 +29,7 @@ import numpy as np
 import numpy.typing as npt
 
 from app.engine.atmosphere import M0_KG_PER_MOL, R_STAR_J_PER_MOL_K, standard_atmosphere
-from app.winds.profile import ZERO_CELSIUS_K, CleanProfile, Profile
+from app.winds.profile import ZERO_CELSIUS_K, CleanProfile, Profile, thin_indices
 from app.winds.provenance import Provenance
 
 FloatArray = npt.NDArray[np.float64]
@@ -41,6 +41,8 @@ EPSILON = 18.01528 / (M0_KG_PER_MOL * 1000.0)
 TAPER_M = 5000.0
 CEILING_M = 40_000.0
 STEP_M = 250.0
+MAX_MEASURED_LEVELS = 300
+"""Measured rows kept in the table: with the rows below and above (at most 160 to 40 km) under 500."""
 
 
 def saturation_vapour_pressure_pa(temperature_k: npt.ArrayLike) -> FloatArray:
@@ -148,6 +150,11 @@ def day_atmosphere(clean: CleanProfile, prov: Provenance, *, ground_m: float | N
         )
         return {"model": "ussa1976", "density_scale": 1.0}
     sub = col.take(np.flatnonzero(usable))
+    if sub.size > MAX_MEASURED_LEVELS:
+        prov.warnings.append(
+            f"{sub.size} levels with pressure and temperature thinned to {MAX_MEASURED_LEVELS} for the density table"
+        )
+        sub = sub.take(thin_indices(sub.altitude_m, MAX_MEASURED_LEVELS))
     e, used = vapour_pressure_pa(sub)
     dry = ~np.isfinite(e)
     prov.density = {

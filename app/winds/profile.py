@@ -42,6 +42,8 @@ DUPLICATE_TOLERANCE_M = 0.5
 AUTOCONVECTIVE_LAPSE_K_PER_M = G0_MPS2 / (R_STAR_J_PER_MOL_K / M0_KG_PER_MOL)
 """g / Rd = 0.03416 K/m: the lapse rate at which density is constant with height."""
 TEMPERATURE_RESOLUTION_K = 0.5
+MAX_WIND_LEVELS = 500
+"""The spec's wind table holds at most 500 rows; denser soundings (1 s data) are thinned to it."""
 _THERMO = ("temperature_k", "dewpoint_k", "relative_humidity_pct", "mixing_ratio_kg_kg", "specific_humidity_kg_kg")
 
 
@@ -122,6 +124,18 @@ def speed_direction_from_components(east_mps: npt.ArrayLike, north_mps: npt.Arra
     speed = np.hypot(u, v)
     direction = np.degrees(np.arctan2(-u, -v)) % 360.0
     return speed, np.where(speed > 0.0, direction, 0.0)
+
+
+def thin_indices(altitude_m: FloatArray, max_levels: int) -> npt.NDArray[np.intp]:
+    """At most ``max_levels`` indices of increasing altitudes, evenly spread in altitude, ends kept.
+
+    For each of ``max_levels`` evenly spaced altitudes the first level at or above it is kept, so a
+    table that is already small enough comes back whole.
+    """
+    if altitude_m.size <= max_levels:
+        return np.arange(altitude_m.size)
+    targets = np.linspace(altitude_m[0], altitude_m[-1], max_levels)
+    return np.unique(np.minimum(np.searchsorted(altitude_m, targets), altitude_m.size - 1))
 
 
 def _merge_duplicates(p: Profile, prov: Provenance) -> Profile:
@@ -261,11 +275,19 @@ def clean_profile(
             f"{int(has_wind.sum())} usable wind level(s) after cleaning; expected at least two levels "
             "with a height, a speed and a direction",
         )
-    z_wind = z[has_wind]
+    keep = np.flatnonzero(has_wind)
+    if keep.size > MAX_WIND_LEVELS:
+        keep = keep[thin_indices(z[keep], MAX_WIND_LEVELS)]
+        prov.warnings.append(
+            f"{int(has_wind.sum())} wind levels thinned to {keep.size}, evenly in altitude (the spec's table takes "
+            f"{MAX_WIND_LEVELS})"
+        )
+        prov.levels["wind"] = int(keep.size)
+    z_wind = z[keep]
     prov.held.append(
         f"wind held below {z_wind[0]:.0f} m and above {z_wind[-1]:.0f} m (the lowest and highest wind levels)"
     )
-    return CleanProfile(z_wind, speed[has_wind], direction[has_wind] % 360.0, p)
+    return CleanProfile(z_wind, speed[keep], direction[keep] % 360.0, p)
 
 
 def check_range(

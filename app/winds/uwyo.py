@@ -56,8 +56,8 @@ _COLUMNS: dict[str, tuple[str, tuple[str, ...], float, float, tuple[float, float
     "RELH": ("relative_humidity_pct", ("%",), 1.0, 0.0, (0.0, 110.0)),
     "MIXR": ("mixing_ratio_kg_kg", ("g/kg",), 0.001, 0.0, (0.0, 100.0)),
     "DRCT": ("direction_from_deg", ("deg",), 1.0, 0.0, (0.0, 360.0)),
-    "SKNT": ("speed_mps", ("knot", "kt", "knots"), KNOT_MPS, 0.0, (0.0, 400.0)),
-    "SPED": ("speed_mps", ("m/s",), 1.0, 0.0, (0.0, 200.0)),
+    "SKNT": ("speed_mps", ("knot", "kt", "knots"), KNOT_MPS, 0.0, (0.0, 291.0)),  # 150 m/s, the spec's limit
+    "SPED": ("speed_mps", ("m/s",), 1.0, 0.0, (0.0, 150.0)),
 }
 _MONTHS = {
     m: i + 1 for i, m in enumerate(["jan", "feb", "mar", "apr", "may", "jun", "jul", "aug", "sep", "oct", "nov", "dec"])

@@ -81,3 +81,23 @@ def test_fewer_than_two_wind_levels() -> None:
     with pytest.raises(WindImportError, match="0 usable wind level") as err:
         clean_profile(_profile([0.0, 100.0], speed_mps=[np.nan, np.nan]), Provenance("test", "t"), source="f.csv")
     assert err.value.source == "f.csv"
+
+
+def test_a_dense_sounding_is_thinned_to_the_specs_table() -> None:
+    """1 s radiosonde data (5 m steps to 25 km): at most 500 wind rows, and the wind still follows."""
+    z = np.arange(1000.0, 26_000.0, 5.0)
+    speed = 10.0 + 30.0 * np.exp(-(((z - 10_000.0) / 3000.0) ** 2))
+    p = 101_325.0 * np.exp(-z / 8000.0)
+    t = np.maximum(288.15 - 6.5e-3 * z, 216.65)
+    prov = Provenance("test", "t")
+    clean = clean_profile(_profile(list(z), speed_mps=list(speed), pressure_pa=list(p), temperature_k=list(t)), prov)
+    assert clean.wind_altitude_m.size <= 500
+    assert clean.wind_altitude_m[[0, -1]] == pytest.approx([1000.0, 25_995.0])
+    between = np.interp(z, clean.wind_altitude_m, clean.wind_speed_mps)
+    assert np.max(np.abs(between - speed)) < 0.05
+    assert any("thinned" in w for w in prov.warnings)
+
+    from app.winds.density import day_atmosphere
+
+    atm = day_atmosphere(clean, prov)
+    assert len(atm["altitudes_m"]) <= 500
