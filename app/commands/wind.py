@@ -71,6 +71,7 @@ def import_command(
                 ground_m=given["ground_m"],
                 deployment_altitude_m=given["deployment_m"],
             ),
+            isolate=("grib",),  # ecCodes can abort the process on a damaged GRIB file
         )
     except WindImportError as exc:
         typer.echo(f"error: {exc}", err=True)

@@ -174,9 +174,8 @@ def _time_bracket(times: npt.NDArray[np.datetime64], when: datetime | None, sour
         return _Bracket([], np.ones(1), "no time in the file"), when
     if when is None:
         if times.size > 1:
-            raise WindImportError(
-                source, "variable time", f"{times.size} times ({times[0]} .. {times[-1]}); pass --time to choose"
-            )
+            span = f"{iso_z(_to_datetime(times.min()))} .. {iso_z(_to_datetime(times.max()))}"
+            raise WindImportError(source, "variable time", f"{times.size} times ({span}); pass --time to choose")
         return _Bracket([0], np.ones(1), f"time {times[0]}"), _to_datetime(times[0])
     hours = np.array([_hours(t) for t in times])
     target = _hours(to_datetime64(when))

@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import math
 import tempfile
+from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,6 +27,7 @@ from app.winds.csv_profile import looks_like_csv, read_csv_profile
 from app.winds.density import day_atmosphere
 from app.winds.errors import WindImportError
 from app.winds.grid import looks_like_grid, read_grid_column
+from app.winds.isolation import run_isolated
 from app.winds.options import ImportOptions
 from app.winds.profile import CleanProfile, clean_profile
 from app.winds.provenance import Provenance, sha256_bytes, sha256_file
@@ -160,8 +163,56 @@ def _check_format(fmt: str | None, source: str) -> str | None:
     return fmt
 
 
-def import_bytes(data: bytes, name: str, options: ImportOptions | None = None) -> WindImport:
-    """Import a file's content (an upload). Grid formats are spooled to a temporary file for xarray."""
+@contextmanager
+def _as_import_error(source: str) -> Iterator[None]:
+    """Whatever a malformed file makes a parser raise becomes a WindImportError naming the file.
+
+    The readers raise WindImportError for every case they know; this catches the ones they do not
+    (a library's own exception on a corrupt file, a date that does not exist), so an upload is
+    never a server error.
+    """
+    try:
+        yield
+    except WindImportError:
+        raise
+    except Exception as exc:  # cfgrib/ecCodes, HDF5 and friends raise types of their own
+        raise WindImportError(source, "file", f"cannot be read ({type(exc).__name__}: {exc})") from exc
+
+
+def import_bytes(
+    data: bytes, name: str, options: ImportOptions | None = None, *, isolate: tuple[str, ...] = ()
+) -> WindImport:
+    """Import a file's content (an upload). Grid formats are spooled to a temporary file for xarray.
+
+    Files of a format in ``isolate`` are read in a child process (`app.winds.isolation`): a library
+    crashing on a corrupt file then costs a WindImportError, not the caller's process.
+    """
+    with _as_import_error(name):
+        if isolate and _format_of(data[:65536], name, options) in isolate:
+            result: WindImport = run_isolated(_import_bytes, (data, name, options), name)
+            return result
+        return _import_bytes(data, name, options)
+
+
+def import_file(path: Path, options: ImportOptions | None = None, *, isolate: tuple[str, ...] = ()) -> WindImport:
+    """Import a file on disk. A grid is read lazily; its SHA-256 is computed alongside, in a thread.
+
+    ``isolate`` as for `import_bytes` (the CLI isolates GRIB: ecCodes can abort on a damaged file).
+    """
+    with _as_import_error(path.name):
+        if isolate and path.is_file():
+            with open(path, "rb") as fh:
+                if _format_of(fh.read(65536), path.name, options) in isolate:
+                    result: WindImport = run_isolated(_import_file, (path, options), path.name)
+                    return result
+        return _import_file(path, options)
+
+
+def _format_of(head: bytes, source: str, options: ImportOptions | None) -> str:
+    return _check_format((options or ImportOptions()).format, source) or detect_format(head, source)
+
+
+def _import_bytes(data: bytes, name: str, options: ImportOptions | None) -> WindImport:
     options = options or ImportOptions()
     fmt = _check_format(options.format, name) or detect_format(data[:65536], name)
     prov = Provenance(format=fmt, file=name, sha256=sha256_bytes(data), size_bytes=len(data))
@@ -173,8 +224,7 @@ def import_bytes(data: bytes, name: str, options: ImportOptions | None = None) -
         return _grid_import(path, fmt, name, prov, options)
 
 
-def import_file(path: Path, options: ImportOptions | None = None) -> WindImport:
-    """Import a file on disk. A grid is read lazily; its SHA-256 is computed alongside, in a thread."""
+def _import_file(path: Path, options: ImportOptions | None) -> WindImport:
     options = options or ImportOptions()
     source = path.name
     if not path.is_file():

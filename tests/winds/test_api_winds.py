@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import random
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -10,6 +11,7 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 from typer.testing import CliRunner
+from winds_mangle import mangle
 
 from app.cli import build_app
 
@@ -88,6 +90,16 @@ def test_bad_input_is_a_422_naming_the_place(
     detail = res.json()["detail"][0]
     assert detail["loc"] == loc
     assert words in detail["msg"]
+
+
+def test_a_file_that_crashes_the_grib_library_is_a_422_and_the_server_lives_on(
+    client: TestClient, data_dir: Path
+) -> None:
+    bad = mangle((data_dir / "gfs_pressure_levels.grib2").read_bytes(), random.Random(18))  # ecCodes aborts
+    res = client.post(URL, content=bad, params={"lat": 42.1, "lon": 111.6, "filename": "bad.grib2"}, headers=AUTH)
+    assert res.status_code == 422, res.text
+    assert res.json()["detail"][0]["msg"].startswith("bad.grib2: file:")
+    assert client.get("/api/v1/health").status_code in (200, 503)  # still serving
 
 
 def test_grid_errors_over_http(client: TestClient, data_dir: Path) -> None:

@@ -54,3 +54,15 @@ def test_grid_options_and_errors(data_dir: Path, tmp_path: Path) -> None:
         assert res.exit_code == 2, (args, res.output)
         assert words in res.stderr, res.stderr
         assert res.stdout == ""  # nothing half-imported is printed
+
+
+def test_a_grib_file_that_crashes_eccodes_is_an_error_message(data_dir: Path, tmp_path: Path) -> None:
+    import random
+
+    from winds_mangle import mangle
+
+    bad = tmp_path / "bad.grib2"
+    bad.write_bytes(mangle((data_dir / "gfs_pressure_levels.grib2").read_bytes(), random.Random(18)))
+    res = runner.invoke(build_app(), ["wind", "import", str(bad), "--lat", "42.1", "--lon", "111.6"])
+    assert res.exit_code == 2
+    assert "error: bad.grib2: file:" in res.stderr

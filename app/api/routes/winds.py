@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Request
@@ -92,7 +93,8 @@ async def import_winds(
         return validation_error(("query", "format"), f"{format!r}; expected one of {', '.join(FORMATS)}")
     options = ImportOptions(format, lat, lon, when, ground_m, deployment_m)
     try:
-        result = await run_in_threadpool(import_bytes, data, name, options)
+        # Grids are read in a child process: ecCodes can abort on a corrupt GRIB file.
+        result = await run_in_threadpool(partial(import_bytes, isolate=("netcdf", "grib")), data, name, options)
     except WindImportError as exc:
         return validation_error(("body", exc.where or "file"), str(exc), "wind_import_error")
     return JSONResponse(result.to_dict())
