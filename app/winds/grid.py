@@ -40,7 +40,7 @@ from app.engine.atmosphere import G0_MPS2
 from app.winds.errors import WindImportError
 from app.winds.heights import geometric_from_geopotential_m, method_text
 from app.winds.options import ImportOptions
-from app.winds.profile import Profile, speed_direction_from_components
+from app.winds.profile import Profile, check_range, speed_direction_from_components
 from app.winds.provenance import Provenance
 from app.winds.times import iso_z, to_datetime64
 
@@ -62,6 +62,8 @@ _LEVEL_NAMES = ("pressure_level", "level", "isobaricinhpa", "isobaric", "plev", 
 _LAT_NAMES = ("latitude", "lat")
 _LON_NAMES = ("longitude", "lon")
 _MEMBER_NAMES = ("number", "member", "realization", "ensemble", "ens")
+# Values no real column has (a fill value that was not masked, a wrong unit): refused, not used.
+_PLAUSIBLE = {"u": (-150.0, 150.0), "v": (-150.0, 150.0), "t": (150.0, 350.0), "q": (0.0, 0.1), "r": (0.0, 150.0)}
 _PRESSURE_UNITS = {"hpa": 100.0, "millibar": 100.0, "millibars": 100.0, "mb": 100.0, "mbar": 100.0, "pa": 1.0}
 
 
@@ -98,12 +100,13 @@ def open_grid(path: Path, fmt: str, source: str) -> Any:
 
 
 def _find_variable(ds: Any, canonical: str) -> str | None:
+    """By CF standard name, then by short name; of several, one on pressure levels (not t2m beside t)."""
     standard, names = _VARIABLES[canonical]
-    for name, da in ds.data_vars.items():
-        if da.attrs.get("standard_name") in standard:
-            return str(name)
     lower = {str(n).lower(): str(n) for n in ds.data_vars}
-    return next((lower[n] for n in names if n in lower), None)
+    found = [str(n) for n, da in ds.data_vars.items() if da.attrs.get("standard_name") in standard]
+    found += [lower[n] for n in names if n in lower and lower[n] not in found]
+    on_levels = [n for n in found if _find_dim(ds[n].dims, _LEVEL_NAMES) is not None]
+    return on_levels[0] if on_levels else (found[0] if found else None)
 
 
 def _find_dim(dims: tuple[Any, ...], candidates: tuple[str, ...]) -> str | None:
@@ -120,6 +123,10 @@ def _bracket(values: FloatArray, x: float, what: str, source: str, *, periodic: 
         return _Bracket([0], np.ones(1), f"{what} {values[0]:g}")
     descending = values[0] > values[-1]
     v = values[::-1] if descending else values
+    if not np.all(np.diff(v) > 0):
+        raise WindImportError(
+            source, f"variable {what}", "coordinate is not strictly monotonic; expected a regular grid"
+        )
     if periodic:
         span = v[-1] - v[0]
         step = span / (n - 1)
@@ -281,6 +288,11 @@ def rotation_scale_spread(
     columns : (altitude_m increasing, east_mps, north_mps) per member or time.
     z_lo, z_hi : altitude range to fit over (None = where all columns have data).
     """
+    columns = [
+        (z[ok], u[ok], v[ok]) for z, u, v in columns for ok in [np.isfinite(z) & np.isfinite(u) & np.isfinite(v)]
+    ]
+    if len(columns) < 2 or any(z.size < 2 for z, _, _ in columns):
+        return None
     lo = max(float(np.nanmin(z)) for z, _, _ in columns)
     hi = min(float(np.nanmax(z)) for z, _, _ in columns)
     lo = lo if z_lo is None else max(lo, z_lo)
@@ -294,6 +306,8 @@ def rotation_scale_spread(
     if power == 0.0:
         return None
     c = (np.conj(mean)[None, :] * w).sum(axis=1) / power
+    if not np.all(np.isfinite(c)):
+        return None
     rotation_deg = -np.degrees(np.angle(c))
     scale = np.abs(c)
     residual = w - c[:, None] * mean[None, :]
@@ -383,6 +397,10 @@ def _column(
     pressure = _pressure_pa(ds, level_dim, source)
     labels = [f"{p / 100.0:g} hPa" for p in pressure]
 
+    for key, (lo, hi) in _PLAUSIBLE.items():
+        if key in fields:
+            check_range(fields[key].ravel(), lo, hi, source, labels * n_members, f"variable {wanted[key]}")
+    check_range(altitude.ravel(), -1_000.0, 80_000.0, source, labels * n_members, f"variable {height_var} (altitude)")
     profiles: list[Profile] = []
     for m in range(n_members):
         speed, direction = speed_direction_from_components(fields["u"][m], fields["v"][m])

@@ -19,7 +19,7 @@ import tempfile
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -105,6 +105,8 @@ def _text_import(data: bytes, fmt: str, source: str, prov: Provenance, options: 
     else:
         profile, meta, _ = read_csv_profile(text, source, prov, ground_m=options.ground_m)
         lat, lon = meta["latitude_deg"], meta["longitude_deg"]
+        if options.ground_m is None and meta["ground_m"] is not None:
+            options = replace(options, ground_m=meta["ground_m"])  # the file's own ground, for the density floor
     if None not in (lat, lon, options.latitude_deg, options.longitude_deg):
         assert (
             lat is not None
