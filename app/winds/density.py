@@ -72,7 +72,7 @@ def vapour_pressure_pa(column: Profile) -> tuple[FloatArray, list[str]]:
         fill = ~np.isfinite(e) & np.isfinite(value)
         if fill.any():
             used.append(name)
-            e[fill] = value[fill]
+            e[fill] = np.maximum(value[fill], 0.0)  # a slightly negative reanalysis humidity is dry air
     return e, used
 
 

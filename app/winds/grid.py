@@ -63,7 +63,8 @@ _LAT_NAMES = ("latitude", "lat")
 _LON_NAMES = ("longitude", "lon")
 _MEMBER_NAMES = ("number", "member", "realization", "ensemble", "ens")
 # Values no real column has (a fill value that was not masked, a wrong unit): refused, not used.
-_PLAUSIBLE = {"u": (-150.0, 150.0), "v": (-150.0, 150.0), "t": (150.0, 350.0), "q": (0.0, 0.1), "r": (0.0, 150.0)}
+# Humidity may dip just below zero: ERA5's stratospheric q has small negative values (numerics).
+_PLAUSIBLE = {"u": (-150.0, 150.0), "v": (-150.0, 150.0), "t": (150.0, 350.0), "q": (-1e-3, 0.1), "r": (-5.0, 150.0)}
 _PRESSURE_UNITS = {"hpa": 100.0, "millibar": 100.0, "millibars": 100.0, "mb": 100.0, "mbar": 100.0, "pa": 1.0}
 
 
