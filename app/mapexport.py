@@ -13,9 +13,8 @@ from __future__ import annotations
 import base64
 import functools
 import html
-import math
 import re
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -23,11 +22,17 @@ import folium
 from branca.element import Figure, MacroElement
 from jinja2 import Template
 
+from app.export.features import bounds as feature_bounds
+from app.export.features import describe, features_of, ground_altitude_m, number, props_of, role, title
+from app.export.palette import accent, altitude_colour, palettes, stops
+
+__all__ = ["ALTITUDE_PALETTE", "DEFAULT_ATTRIBUTION", "altitude_colour", "build_map_html", "ring_label"]
+
 WEB_DIR = Path(__file__).resolve().parent.parent / "web"
 LEAFLET_DIR = WEB_DIR / "vendor" / "leaflet"
 
-# The same five viridis stops as web/app.js: low altitude = dark violet, high altitude = yellow.
-ALTITUDE_PALETTE: tuple[str, ...] = ("#440154", "#3b528b", "#21918c", "#5ec962", "#fde725")
+# The map's palette (web/js/palette.js), as the live page, KML and CZML use it.
+ALTITUDE_PALETTE: tuple[str, ...] = stops("standard")
 
 DEFAULT_ATTRIBUTION = "&copy; OpenStreetMap contributors"
 
@@ -37,17 +42,26 @@ _EXTERNAL_ASSET = re.compile(
 )
 
 
+def _data_uri(path: Path) -> str:
+    return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode("ascii")
+
+
 @functools.cache
 def _leaflet_assets() -> tuple[str, str, str]:
-    """Leaflet JS, Leaflet CSS with its images inlined, and the grid script, read once."""
+    """Leaflet JS (its default marker icon inlined), Leaflet CSS with its images inlined, and the grid script."""
     js = (LEAFLET_DIR / "leaflet.js").read_text(encoding="utf-8")
     css = (LEAFLET_DIR / "leaflet.css").read_text(encoding="utf-8")
-
-    def inline_image(match: re.Match[str]) -> str:
-        data = (LEAFLET_DIR / match.group(1)).read_bytes()
-        return "url(data:image/png;base64," + base64.b64encode(data).decode("ascii") + ")"
-
-    css = re.sub(r"url\((images/[\w.-]+\.png)\)", inline_image, css)
+    css = re.sub(r"url\((images/[\w.-]+\.png)\)", lambda m: f"url({_data_uri(LEAFLET_DIR / m.group(1))})", css)
+    # Leaflet finds its marker images by a path read from the stylesheet, which a data URI breaks:
+    # give the default icon its images inline, so any marker shows offline (no broken image).
+    images = LEAFLET_DIR / "images"
+    js += (
+        "\nL.Icon.Default.mergeOptions({"
+        f"iconUrl:'{_data_uri(images / 'marker-icon.png')}',"
+        f"iconRetinaUrl:'{_data_uri(images / 'marker-icon-2x.png')}',"
+        f"shadowUrl:'{_data_uri(images / 'marker-shadow.png')}'}});"
+        "L.Icon.Default.prototype.options.imagePath='';\n"
+    )
     grid = (WEB_DIR / "graticule.js").read_text(encoding="utf-8")
     for name, text in (("leaflet.js", js), ("graticule.js", grid)):
         if "</script" in text.lower():  # would end our inline <script> early
@@ -63,91 +77,32 @@ class _Graticule(MacroElement):
     )
 
 
-def altitude_colour(altitude_m: float, low_m: float, high_m: float) -> str:
-    """Colour of an altitude on the shared palette, linear between the lowest and highest ring."""
-    t = 0.5 if high_m <= low_m else min(1.0, max(0.0, (altitude_m - low_m) / (high_m - low_m)))
-    pos = t * (len(ALTITUDE_PALETTE) - 1)
-    i = min(int(pos), len(ALTITUDE_PALETTE) - 2)
-    frac = pos - i
-    a, b = ALTITUDE_PALETTE[i], ALTITUDE_PALETTE[i + 1]
-    rgb = [round(int(a[k : k + 2], 16) * (1 - frac) + int(b[k : k + 2], 16) * frac) for k in (1, 3, 5)]
-    return "#{:02x}{:02x}{:02x}".format(*rgb)
-
-
-def _number(value: Any) -> float | None:
-    """A finite float, or None for anything missing or not a number."""
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        return None
-    return float(value) if math.isfinite(value) else None
-
-
 def ring_label(props: dict[str, Any]) -> str:
-    """Tooltip HTML for a ring: altitude, area and the Monte Carlo share inside."""
-    parts = []
-    alt = _number(props.get("altitude_m"))
-    parts.append(f"<b>{alt:,.0f} m</b>" if alt is not None else "<b>ring</b>")
-    area = _number(props.get("ring_area_m2"))
-    if area is not None:
-        parts.append(f"area {area / 1e6:,.3g} km²")
-    share = _number(props.get("mc_inside_share"))
-    if share is not None:
-        parts.append(f"Monte Carlo inside {share * 100:.1f} %")
-    ratio = _number(props.get("area_over_mc_hull"))
-    if ratio is not None:
-        parts.append(f"area / MC hull {ratio:.2f}")
-    return "<br>".join(parts)
+    """Tooltip HTML for a feature: its title and the readable rows (altitude, area, radius, share, times)."""
+    feature = {"type": "Feature", "geometry": None, "properties": props}
+    rows = [f"{html.escape(k)} {html.escape(v)}" for k, v in describe(feature) if k != "Altitude"]
+    alt = number(props.get("altitude_m"))
+    head = f"<b>{alt:,.0f} m</b>" if alt is not None else "<b>ring</b>"
+    return "<br>".join([head, *rows])
 
 
-def _positions(geometry: dict[str, Any]) -> Iterable[Sequence[float]]:
-    """Every [lon, lat] position of a GeoJSON geometry (nested coordinates flattened)."""
+def _legend_html(items: Sequence[tuple[str, str, str, str]]) -> str:
+    def swatch(colour: str, line: str) -> str:
+        border = {"solid": "solid", "dashed": "dashed", "dotted": "dotted"}.get(line, "solid")
+        return (
+            f'<span style="display:inline-block;width:14px;height:10px;margin-right:6px;'
+            f'border:2px {border} {colour};background:{colour}33"></span>'
+        )
 
-    def walk(node: Any) -> Iterable[Sequence[float]]:
-        if isinstance(node, list | tuple) and node and isinstance(node[0], int | float):
-            yield node
-        elif isinstance(node, list | tuple):
-            for child in node:
-                yield from walk(child)
-
-    return walk(geometry.get("coordinates", []))
-
-
-def _bounds(features: Sequence[dict[str, Any]]) -> list[list[float]] | None:
-    """[[south, west], [north, east]] over all features, or None when there is nothing to show."""
-    lons: list[float] = []
-    lats: list[float] = []
-    for feature in features:
-        for pos in _positions(feature.get("geometry") or {}):
-            if len(pos) >= 2 and _number(pos[0]) is not None and _number(pos[1]) is not None:
-                lons.append(float(pos[0]))
-                lats.append(float(pos[1]))
-    if not lons:
-        return None
-    return [[min(lats), min(lons)], [max(lats), max(lons)]]
-
-
-def _kind(feature: dict[str, Any]) -> str:
-    props = feature.get("properties") or {}
-    geometry_type = (feature.get("geometry") or {}).get("type", "")
-    kind = props.get("kind")
-    if isinstance(kind, str):
-        return kind
-    # Untagged features still show: classify by geometry, as the browser page does.
-    return {"Polygon": "ring", "LineString": "nominal", "MultiPoint": "montecarlo", "Point": "landing"}.get(
-        geometry_type, "other"
-    )
-
-
-def _legend_html(items: Sequence[tuple[str, str]]) -> str:
     rows = "".join(
-        f'<div><span style="display:inline-block;width:14px;height:10px;margin-right:6px;'
-        f'border:2px solid {colour};background:{colour}33"></span>{html.escape(label)}</div>'
-        for colour, label in items
+        f'<div class="legend-{html.escape(kind)}">{swatch(colour, line)}{html.escape(label)}</div>'
+        for colour, label, line, kind in items
     )
     return (
         '<div class="tubes-legend" style="position:fixed;bottom:28px;right:10px;z-index:1000;'
-        "background:rgba(255,255,255,.92);padding:6px 10px;border-radius:4px;"
+        "background:rgba(255,255,255,.92);padding:6px 10px;border-radius:4px;max-height:45vh;overflow:auto;"
         'font:12px/1.5 system-ui,sans-serif;box-shadow:0 1px 4px rgba(0,0,0,.3)">'
-        f"<b>Altitude</b>{rows}</div>"
+        f"<b>Legend</b>{rows}</div>"
     )
 
 
@@ -176,8 +131,9 @@ def build_map_html(
     str
         The HTML document. It references no external script or stylesheet.
     """
-    features = [f for f in feature_collection.get("features", []) if isinstance(f, dict) and f.get("geometry")]
-    bounds = _bounds(features)
+    features = features_of(feature_collection)
+    box = feature_bounds(features)
+    bounds = None if box is None else [[box[1], box[0]], [box[3], box[2]]]
 
     fmap = folium.Map(
         location=[0.0, 0.0]
@@ -204,69 +160,8 @@ def build_map_html(
 
     if tile_url:
         folium.TileLayer(tiles=tile_url, attr=attribution, name="Basemap", overlay=False).add_to(fmap)
-
-    rings = [
-        f for f in features if _kind(f) in ("ring", "hull") and f["geometry"]["type"] in ("Polygon", "MultiPolygon")
-    ]
-    altitudes = [a for a in (_number((f.get("properties") or {}).get("altitude_m")) for f in rings) if a is not None]
-    low, high = (min(altitudes), max(altitudes)) if altitudes else (0.0, 0.0)
-    legend: list[tuple[str, str]] = []
-
-    def by_altitude(feature: dict[str, Any]) -> float:
-        alt = _number((feature.get("properties") or {}).get("altitude_m"))
-        return -math.inf if alt is None else alt
-
-    for ring in sorted(rings, key=by_altitude, reverse=True):
-        props = ring.get("properties") or {}
-        alt = _number(props.get("altitude_m"))
-        colour = altitude_colour(alt if alt is not None else low, low, high)
-        label = f"{alt:,.0f} m" if alt is not None else "ring"
-        if _kind(ring) == "hull":
-            label += " (MC hull)"
-        legend.append((colour, label))
-        style = {"color": colour, "weight": 2, "fillColor": colour, "fillOpacity": 0.12}
-        if _kind(ring) == "hull":
-            style["dashArray"] = "4 4"
-        layer = folium.FeatureGroup(name=f"Ring {label}")
-        folium.GeoJson(
-            ring,
-            style_function=lambda _f, s=style: s,
-            tooltip=folium.Tooltip(ring_label(props)),
-        ).add_to(layer)
-        layer.add_to(fmap)
-
-    clouds = [f for f in features if _kind(f) == "montecarlo"]
-    if clouds:
-        layer = folium.FeatureGroup(name="Monte Carlo cloud")
-        for cloud in clouds:
-            alt = _number((cloud.get("properties") or {}).get("altitude_m"))
-            colour = altitude_colour(alt if alt is not None else low, low, high)
-            folium.GeoJson(
-                cloud,
-                marker=folium.CircleMarker(radius=1.5, weight=0, fill=True, fill_opacity=0.6),
-                style_function=lambda _f, c=colour: {"fillColor": c, "color": c},
-            ).add_to(layer)
-        layer.add_to(fmap)
-
-    for nominal in (f for f in features if _kind(f) == "nominal"):
-        folium.GeoJson(
-            nominal,
-            name="Nominal trajectory",
-            style_function=lambda _f: {"color": "#111111", "weight": 2, "dashArray": "6 4"},
-            tooltip=folium.Tooltip("Nominal trajectory"),
-        ).add_to(fmap)
-
-    for landing in (f for f in features if _kind(f) == "landing" and f["geometry"]["type"] == "Point"):
-        lon, lat = landing["geometry"]["coordinates"][:2]
-        folium.CircleMarker(
-            location=[lat, lon],
-            radius=6,
-            color="#d62728",
-            fill=True,
-            fill_opacity=0.9,
-            tooltip=f"Landing {lat:.5f}°, {lon:.5f}°",
-        ).add_to(fmap)
-
+    _draw(fmap, features)
+    legend = _legend_rows(features)
     if legend:
         root.html.add_child(folium.Element(_legend_html(legend)), name="legend")
     if bounds is None:
@@ -286,3 +181,125 @@ def build_map_html(
     if _EXTERNAL_ASSET.search(page):
         raise RuntimeError("standalone map would load a script, stylesheet, image or font from the network")
     return page
+
+
+def _altitude_range(features: Sequence[dict[str, Any]]) -> tuple[float, float]:
+    alts = [a for a in (number(props_of(f).get("altitude_m")) for f in features if role(f) in _TINTED) if a is not None]
+    return (min(alts), max(alts)) if alts else (0.0, 0.0)
+
+
+_TINTED = ("ring", "hull", "ellipse", "cloud", "mean", "point")
+# Drawn bottom to top: clouds under outlines, the tube's rings over the Monte Carlo layers.
+_ORDER = ("zone", "cloud", "hull", "ellipse", "probability", "ring", "mean", "point", "track", "observed", "landing")
+
+
+def _altitude_key(feature: dict[str, Any]) -> float:
+    # Highest first, so the ground ring (the landing footprint) is drawn last, on top.
+    alt = number(props_of(feature).get("altitude_m"))
+    return -(alt if alt is not None else -1e9)
+
+
+def _draw(fmap: folium.Map, features: Sequence[dict[str, Any]]) -> None:
+    """Add every feature to the map, grouped in one toggleable layer per kind (rings: per altitude)."""
+    low, high = _altitude_range(features)
+    ground = ground_altitude_m(features)
+    std = palettes()["standard"]
+    groups: dict[str, folium.FeatureGroup] = {}
+
+    def group(name: str, show: bool = True) -> folium.FeatureGroup:
+        if name not in groups:
+            groups[name] = folium.FeatureGroup(name=name, show=show)
+        return groups[name]
+
+    def colour_of(feature: dict[str, Any]) -> str:
+        alt = number(props_of(feature).get("altitude_m"))
+        return altitude_colour(alt if alt is not None else low, low, high)
+
+    for kind in _ORDER:
+        for feature in sorted((f for f in features if role(f) == kind), key=_altitude_key):
+            props = props_of(feature)
+            name = title(feature, ground)
+            tip = folium.Tooltip(f"<b>{html.escape(name)}</b><br>" + ring_label(props).split("<br>", 1)[-1])
+            colour = colour_of(feature)
+            geometry = feature["geometry"]
+            if kind in ("ring", "hull", "ellipse", "probability", "zone"):
+                style: dict[str, Any] = {"color": colour, "weight": std["weight"], "fillColor": colour}
+                style["fillOpacity"] = std["fill_opacity"]
+                layer_name = name
+                if kind == "hull":
+                    style.update(dashArray="4 4", weight=1.5, fillOpacity=0.04)
+                    layer_name = "Monte Carlo hulls"
+                elif kind == "ellipse":
+                    style.update(dashArray="1 4", weight=1.5, fillOpacity=0.0)
+                    layer_name = "Monte Carlo ellipses"
+                elif kind == "probability":
+                    style.update(color=accent("probability"), fillColor=accent("probability"), fillOpacity=0.1)
+                    layer_name = "Probability regions"
+                elif kind == "zone":
+                    zc = accent("zone_reachable" if props.get("reachable") else "zone_unreachable")
+                    style.update(color=zc, fillColor=zc, fillOpacity=0.25)
+                    layer_name = "Hazard zones"
+                folium.GeoJson(feature, style_function=lambda _f, s=style: s, tooltip=tip).add_to(group(layer_name))
+            elif kind == "cloud" and geometry.get("type") in ("MultiPoint", "Point"):
+                pts = geometry["coordinates"] if geometry["type"] == "MultiPoint" else [geometry["coordinates"]]
+                layer = group("Monte Carlo cloud")
+                for lon, lat, *_ in pts:
+                    folium.CircleMarker(
+                        [lat, lon], radius=1.5, weight=0, fill=True, fill_color=colour, fill_opacity=0.6
+                    ).add_to(layer)
+            elif kind == "mean" and geometry.get("type") == "Point":
+                lon, lat = geometry["coordinates"][:2]
+                layer = group("Monte Carlo mean and CEP")
+                cep = number(props.get("cep_m"))
+                if cep is not None:
+                    folium.Circle(
+                        [lat, lon], radius=cep, color=accent("cep"), weight=1.5, fill=False, tooltip=tip
+                    ).add_to(layer)
+                folium.CircleMarker([lat, lon], radius=3, color=accent("cep"), fill=True, tooltip=tip).add_to(layer)
+            elif kind in ("point", "observed", "landing") and geometry.get("type") == "Point":
+                lon, lat = geometry["coordinates"][:2]
+                fill = {"point": "#111111", "observed": accent("observed"), "landing": accent("landing")}[kind]
+                folium.CircleMarker(
+                    [lat, lon],
+                    radius=6 if kind == "landing" else 3,
+                    color="#ffffff" if kind == "landing" else fill,
+                    weight=2 if kind == "landing" else 1,
+                    fill=True,
+                    fill_color=fill,
+                    fill_opacity=1.0,
+                    tooltip=f"{name} {lat:.5f}°, {lon:.5f}°" if kind == "landing" else tip,
+                ).add_to(group({"point": "Nominal points", "observed": "Track", "landing": "Landing point"}[kind]))
+            elif kind in ("track", "observed"):
+                line = {"color": accent("track" if kind == "track" else "observed"), "weight": 2, "dashArray": "6 4"}
+                folium.GeoJson(
+                    feature, style_function=lambda _f, s=line: s, tooltip=folium.Tooltip(html.escape(name))
+                ).add_to(group(name))
+    for layer in groups.values():
+        layer.add_to(fmap)
+
+
+def _legend_rows(features: Sequence[dict[str, Any]]) -> list[tuple[str, str, str, str]]:
+    """(colour, label, line style, kind) per ring altitude, then one row per other kind present."""
+    low, high = _altitude_range(features)
+    ground = ground_altitude_m(features)
+    rows: list[tuple[str, str, str, str]] = []
+    for f in sorted((f for f in features if role(f) in ("ring", "hull")), key=_altitude_key, reverse=True):
+        alt = number(props_of(f).get("altitude_m"))
+        colour = altitude_colour(alt if alt is not None else low, low, high)
+        label = f"{alt:,.0f} m" if alt is not None else "ring"
+        if role(f) == "hull":
+            label += " (MC hull)"
+        elif alt is not None and alt == ground:
+            label += " (ground)"
+        rows.append((colour, label, "solid" if role(f) == "ring" else "dashed", role(f)))
+    present = {role(f) for f in features}
+    extras = (
+        ("ellipse", accent("ellipse"), "Monte Carlo ellipses 50/95/99.7 %", "dotted"),
+        ("mean", accent("cep"), "CEP circle", "solid"),
+        ("probability", accent("probability"), "probability regions", "solid"),
+        ("zone", accent("zone_reachable"), "hazard zone (reachable)", "solid"),
+        ("track", accent("track"), "nominal trajectory", "dashed"),
+        ("landing", accent("landing"), "landing point", "solid"),
+    )
+    rows += [(colour, label, line, kind) for kind, colour, label, line in extras if kind in present]
+    return rows

@@ -1,9 +1,10 @@
-"""Result formats besides GeoJSON: KML (via the engine's builder) and CSV (one row per position)."""
+"""Result formats besides GeoJSON: KML (Google Earth), CZML (Cesium) and CSV (one row per position)."""
 
 from __future__ import annotations
 
 import csv
 import io
+import json
 from collections.abc import Iterator
 from typing import Any
 
@@ -73,7 +74,31 @@ def _indices_csv(features: list[dict[str, Any]]) -> str:
 
 
 def to_kml(collection: dict[str, Any], name: str) -> str:
-    """KML 2.2 of the collection (the engine's builder; features it cannot draw are skipped)."""
-    from app.engine.geo import to_kml as engine_to_kml
+    """KML 2.2 of the collection (app.export.kml; features it cannot draw are skipped)."""
+    from app.export.kml import to_kml as build_kml
 
-    return engine_to_kml({"type": "FeatureCollection", "features": _features(collection)}, name=name)
+    return build_kml({"type": "FeatureCollection", "features": _features(collection)}, name=name)
+
+
+def to_czml(collection: dict[str, Any], name: str) -> str:
+    """CZML (a JSON list of packets) of the collection: rings and trajectory, time-tagged (app.export.czml)."""
+    from app.export.czml import to_czml as build_czml
+
+    return json.dumps(build_czml(collection, name=name), separators=(",", ":"))
+
+
+MEDIA_TYPES = {
+    "geojson": "application/geo+json",
+    "kml": "application/vnd.google-earth.kml+xml",
+    "czml": "application/json",
+    "csv": "text/csv",
+}
+
+
+def render(collection: dict[str, Any], fmt: str, name: str) -> str:
+    """The result as text in one of the download formats: kml, czml or csv."""
+    if fmt == "kml":
+        return to_kml(collection, name)
+    if fmt == "czml":
+        return to_czml(collection, name)
+    return to_csv(collection)

@@ -90,7 +90,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         description=DESCRIPTION,
         lifespan=lifespan,
         max_body_size=settings.max_body_bytes,
-        docs_url="/docs",
+        # /docs and /redoc are served by app/api/web.py from vendored Swagger UI and Redoc (no CDN).
+        docs_url=None,
         redoc_url=None,
     )
     state: Any = app.state

@@ -11,7 +11,8 @@ from html import escape
 from pathlib import Path as FsPath
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends, HTTPException, Path, Query
+from fastapi import APIRouter, Depends, HTTPException, Path, Query, Request
+from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
 from fastapi.responses import FileResponse, HTMLResponse
 
 from app.api.deps import ReaderDep, SettingsDep, StoreDep
@@ -44,6 +45,32 @@ def static_file(path: str) -> FileResponse:
     if not target.is_relative_to(root) or not target.is_file():
         raise HTTPException(status_code=404, detail=f"no such file: {path}")
     return FileResponse(target, headers={"Cache-Control": "no-cache"})
+
+
+@router.get("/docs", include_in_schema=False)
+def swagger_ui(request: Request) -> HTMLResponse:
+    """Swagger UI of the API, from the vendored swagger-ui-dist (works offline)."""
+    return get_swagger_ui_html(
+        openapi_url=request.app.openapi_url or "/openapi.json",
+        title=f"{request.app.title} - API",
+        swagger_js_url="/web/vendor/swagger-ui/swagger-ui-bundle.js",
+        swagger_css_url="/web/vendor/swagger-ui/swagger-ui.css",
+        swagger_favicon_url="/web/vendor/swagger-ui/favicon-32x32.png",
+        # The validator badge would send the document to an outside validator service.
+        swagger_ui_parameters={"validatorUrl": None},
+    )
+
+
+@router.get("/redoc", include_in_schema=False)
+def redoc(request: Request) -> HTMLResponse:
+    """Redoc reference of the API, from the vendored redoc bundle (works offline, no web fonts)."""
+    return get_redoc_html(
+        openapi_url=request.app.openapi_url or "/openapi.json",
+        title=f"{request.app.title} - API reference",
+        redoc_js_url="/web/vendor/redoc/redoc.standalone.js",
+        redoc_favicon_url="/web/vendor/swagger-ui/favicon-32x32.png",
+        with_google_fonts=False,
+    )
 
 
 @router.get("/api/v1/config", tags=["web"])

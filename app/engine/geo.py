@@ -1,4 +1,4 @@
-"""Local east/north/up metres <-> WGS84 longitude/latitude, and GeoJSON / KML building.
+"""Local east/north/up metres <-> WGS84 longitude/latitude, and GeoJSON building (KML: app.export.kml).
 
 The local frame's origin is the ground projection of the deployment point (DESIGN.md). Horizontal
 positions map to WGS84 through the ellipsoid's meridian and prime-vertical radii of curvature at
@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 from typing import Any
-from xml.sax.saxutils import escape
 
 import numpy as np
 import numpy.typing as npt
@@ -131,51 +130,3 @@ def feature_collection(features: list[dict[str, Any]], properties: dict[str, Any
     if properties:
         fc["properties"] = properties
     return fc
-
-
-# ---------------------------------------------------------------- KML
-
-
-def _kml_coords(positions: list[list[float]]) -> str:
-    return " ".join(",".join(f"{c:.7f}" if i < 2 else f"{c:.2f}" for i, c in enumerate(p)) for p in positions)
-
-
-def to_kml(collection: dict[str, Any], name: str = "reachable tube") -> str:
-    """KML 2.2 document of a GeoJSON FeatureCollection (Polygon, LineString, Point, MultiPoint).
-
-    Polygons with an `altitude_m` property are drawn at that altitude (absolute altitude mode), so
-    a tube shows as stacked rings in a 3-D viewer.
-    """
-    marks = []
-    for i, feat in enumerate(collection.get("features", [])):
-        geom = feat.get("geometry") or {}
-        props = feat.get("properties") or {}
-        label = escape(str(props.get("name") or props.get("kind") or f"feature {i}"))
-        if "altitude_m" in props:
-            label = f"{label} {props['altitude_m']:g} m"
-        desc = escape(", ".join(f"{k}={v}" for k, v in props.items() if not isinstance(v, list | dict)))
-        gtype = geom.get("type")
-        coords: Any = geom.get("coordinates") or []
-        alt = props.get("altitude_m")
-        if gtype == "Polygon":
-            ring = [[*p[:2], float(alt)] if alt is not None else p for p in coords[0]]
-            mode = "<altitudeMode>absolute</altitudeMode>" if alt is not None else ""
-            body = (
-                f"<Polygon>{mode}<outerBoundaryIs><LinearRing><coordinates>{_kml_coords(ring)}"
-                "</coordinates></LinearRing></outerBoundaryIs></Polygon>"
-            )
-        elif gtype == "LineString":
-            mode = "<altitudeMode>absolute</altitudeMode>" if coords and len(coords[0]) > 2 else ""
-            body = f"<LineString>{mode}<coordinates>{_kml_coords(coords)}</coordinates></LineString>"
-        elif gtype == "Point":
-            body = f"<Point><coordinates>{_kml_coords([coords])}</coordinates></Point>"
-        elif gtype == "MultiPoint":
-            pts = "".join(f"<Point><coordinates>{_kml_coords([p])}</coordinates></Point>" for p in coords)
-            body = f"<MultiGeometry>{pts}</MultiGeometry>"
-        else:
-            continue
-        marks.append(f"<Placemark><name>{label}</name><description>{desc}</description>{body}</Placemark>")
-    return (
-        '<?xml version="1.0" encoding="UTF-8"?>\n<kml xmlns="http://www.opengis.net/kml/2.2"><Document>'
-        f"<name>{escape(name)}</name>{''.join(marks)}</Document></kml>\n"
-    )

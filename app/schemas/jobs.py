@@ -29,6 +29,7 @@ class JobStatus(StrEnum):
 class ResultFormat(StrEnum):
     geojson = "geojson"
     kml = "kml"
+    czml = "czml"
     csv = "csv"
 
 

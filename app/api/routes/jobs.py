@@ -19,11 +19,7 @@ from app.schemas.jobs import JobCreate, JobKind, JobPublic, JobsPublic, JobStatu
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 
 JobId = Annotated[str, Path(min_length=1, max_length=64, description="The job id returned by POST /jobs.")]
-MEDIA_TYPES = {
-    ResultFormat.geojson: "application/geo+json",
-    ResultFormat.kml: "application/vnd.google-earth.kml+xml",
-    ResultFormat.csv: "text/csv",
-}
+MEDIA_TYPES = {f: formats.MEDIA_TYPES[f.value] for f in ResultFormat}
 _401: dict[int | str, dict[str, Any]] = {401: {"model": Message, "description": "missing or invalid API key"}}
 _404: dict[int | str, dict[str, Any]] = {404: {"model": Message, "description": "no such job"}}
 
@@ -110,7 +106,7 @@ async def get_job(job_id: JobId, request: Request, _: ReaderDep) -> Response:
         **_404,
         409: {"model": Message, "description": "the job has not succeeded (yet)"},
         200: {
-            "description": "GeoJSON FeatureCollection (default), KML or CSV",
+            "description": "GeoJSON FeatureCollection (default), KML, CZML or CSV",
             "content": {"application/geo+json": {}, MEDIA_TYPES[ResultFormat.kml]: {}, "text/csv": {}},
         },
     },
@@ -119,9 +115,9 @@ def get_result(
     job_id: JobId,
     store: StoreDep,
     _: ReaderDep,
-    format: Annotated[ResultFormat, Query(description="geojson (default), kml or csv")] = ResultFormat.geojson,
+    format: Annotated[ResultFormat, Query(description="geojson (default), kml, czml or csv")] = ResultFormat.geojson,
 ) -> Response:
-    """The result of a succeeded job: GeoJSON FeatureCollection by default, or ?format=kml / csv."""
+    """The result of a succeeded job: GeoJSON FeatureCollection by default, or ?format=kml / czml / csv."""
     record = store.get_job(job_id)
     if record is None:
         raise HTTPException(404, f"no job with id {job_id}")
@@ -131,7 +127,7 @@ def get_result(
     filename = f"tubes-{record.kind}-{record.id}"
     if format is ResultFormat.geojson:
         return JSONResponse(record.result, media_type=MEDIA_TYPES[format])
-    text = formats.to_kml(record.result, filename) if format is ResultFormat.kml else formats.to_csv(record.result)
+    text = formats.render(record.result, format.value, filename)
     return PlainTextResponse(
         text,
         media_type=MEDIA_TYPES[format],
