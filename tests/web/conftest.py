@@ -24,17 +24,21 @@ from web_support import (
     APP_FACTORY,
     CHROMIUM,
     CHROMIUM_ARGS,
+    DESKTOP,
+    PHONE,
     REPO,
     UVICORN_ARGS,
     WORKER_ARGS,
     LiveServer,
     PageRecord,
     SeededJobs,
+    block_network,
     free_port,
-    run_tube_job,
+    hulls_of,
+    run_jobs,
     stop,
-    subsets_of,
 )
+from web_synthetic import with_future_features
 
 
 @pytest.fixture(scope="session")
@@ -49,7 +53,20 @@ def chromium_path() -> Path:
 @pytest.fixture(scope="session")
 def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
     """uvicorn of the real app on a free loopback port plus one Celery worker, embedded broker, no basemap."""
-    data_dir = tmp_path_factory.mktemp("tubes-web")
+    yield from _serve(tmp_path_factory, "tubes-web", with_worker=True, extra={})
+
+
+@pytest.fixture(scope="session")
+def brokerless_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    """The app with REDIS_URL at a port where nothing listens: a submission gets the real 503."""
+    dead_redis = f"redis://127.0.0.1:{free_port()}/0"
+    yield from _serve(tmp_path_factory, "tubes-web-503", with_worker=False, extra={"REDIS_URL": dead_redis})
+
+
+def _serve(
+    tmp_path_factory: pytest.TempPathFactory, name: str, *, with_worker: bool, extra: dict[str, str]
+) -> Iterator[LiveServer]:
+    data_dir = tmp_path_factory.mktemp(name)
     store_url = f"sqlite:///{data_dir / 'tubes.sqlite'}"
     port = free_port()
     env = {
@@ -62,15 +79,17 @@ def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer
         "TUBES_TUBE_PART_SIZE": "8",  # a small tube in a few tasks, not dozens
     }
     env.pop("REDIS_URL", None)
+    env.update(extra)
     commands = {
         "uvicorn": [sys.executable, "-m", "uvicorn", "--factory", APP_FACTORY, *UVICORN_ARGS, "--port", str(port)],
-        "worker": [sys.executable, "-m", "celery", "-A", "worker.celery_app", "worker", *WORKER_ARGS],
     }
+    if with_worker:
+        commands["worker"] = [sys.executable, "-m", "celery", "-A", "worker.celery_app", "worker", *WORKER_ARGS]
     procs: list[subprocess.Popen[bytes]] = []
     server = LiveServer(f"http://127.0.0.1:{port}", store_url, data_dir)
     try:
-        for name, command in commands.items():
-            with (data_dir / f"{name}.log").open("w") as log:
+        for proc_name, command in commands.items():
+            with (data_dir / f"{proc_name}.log").open("w") as log:
                 procs.append(subprocess.Popen(command, cwd=REPO, env=env, stdout=log, stderr=subprocess.STDOUT))
         deadline = time.monotonic() + 60  # the app imports and warms the engine before it answers
         while True:
@@ -92,14 +111,16 @@ def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer
 
 @pytest.fixture(scope="session")
 def seeded(live_server: LiveServer) -> SeededJobs:
-    """A tube job run by the service, plus failed, running and odd-shaped jobs written to its JobStore.
+    """A job of every kind run by the service, plus failed, running and odd-shaped jobs in its JobStore.
 
     The worker cannot be made to fail or to hang half-way on cue, so those states are written through
-    the real store, exactly as the worker would leave them.
+    the real store, exactly as the worker would leave them; so is a tube with the features issue 14
+    will add (probability regions, zones, a track, crossing times), which no job makes yet.
     """
     from app.store import JobStore
 
-    finished, result = run_tube_job(live_server)
+    ran = run_jobs(live_server)
+    finished, result = ran["tube"]
     store = JobStore(live_server.store_url)
     spec: dict[str, Any] = {"name": "ce5"}
 
@@ -114,14 +135,24 @@ def seeded(live_server: LiveServer) -> SeededJobs:
     error = "ValueError: deployment altitude below the ground"
     assert store.fail(failed, error)
     running = running_job(0.42, "generation 42")
-    simulate_fc, montecarlo_fc = subsets_of(result)
     others = []
-    for fc in (simulate_fc, montecarlo_fc, {"indices": {"S1": [0.5], "ST": [0.6]}}):
+    for fc in (hulls_of(result), {"indices": {"S1": [0.5], "ST": [0.6]}}, with_future_features(result)):
         job_id = running_job(0.5, "working")
         assert store.succeed(job_id, fc)
         others.append(job_id)
     store.dispose()
-    return SeededJobs(finished, failed, running, result, error, *others)
+    return SeededJobs(
+        finished,
+        failed,
+        running,
+        result,
+        error,
+        ran["simulate"][0],
+        ran["montecarlo"][0],
+        ran["sensitivity"][0],
+        *others,
+        results={kind: res for kind, (_, res) in ran.items()},
+    )
 
 
 @pytest.fixture(scope="session")
@@ -135,14 +166,36 @@ def browser(chromium_path: Path) -> Iterator[Any]:
         browser.close()
 
 
-@pytest.fixture()
-def page(browser: Any) -> Iterator[tuple[Any, PageRecord]]:
-    context = browser.new_context(viewport={"width": 1360, "height": 860}, accept_downloads=True)
+def _page(browser: Any, viewport: dict[str, int], **options: Any) -> Iterator[tuple[Any, PageRecord]]:
+    # Every page runs with the network blocked: a request off 127.0.0.1 is aborted and recorded.
+    context = browser.new_context(viewport=viewport, accept_downloads=True, **options)
+    record = PageRecord()
+    block_network(context, record)
     pg = context.new_page()
     pg.set_default_timeout(10_000)
-    record = PageRecord()
     pg.on("request", lambda r: record.requests.append(r.url))
     pg.on("requestfailed", lambda r: record.failed.append(f"{r.url} {r.failure}"))
     pg.on("pageerror", lambda e: record.errors.append(str(e)))
     yield pg, record
     context.close()
+
+
+@pytest.fixture()
+def page(browser: Any) -> Iterator[tuple[Any, PageRecord]]:
+    """A 1440x900 laptop window."""
+    yield from _page(browser, DESKTOP)
+
+
+@pytest.fixture()
+def phone(browser: Any) -> Iterator[tuple[Any, PageRecord]]:
+    """A 390x844 phone: touch, mobile viewport."""
+    yield from _page(browser, PHONE, has_touch=True, is_mobile=True, device_scale_factor=2)
+
+
+@pytest.fixture(params=["desktop", "phone"])
+def any_page(request: pytest.FixtureRequest, browser: Any) -> Iterator[tuple[Any, PageRecord]]:
+    """The same test at both window sizes of the issue."""
+    if request.param == "desktop":
+        yield from _page(browser, DESKTOP)
+    else:
+        yield from _page(browser, PHONE, has_touch=True, is_mobile=True, device_scale_factor=2)

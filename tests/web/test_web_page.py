@@ -23,6 +23,16 @@ def open_job(pg: Any, server: LiveServer, job_id: str) -> None:
     pg.wait_for_selector("body[data-ready='1']")
 
 
+def in_viewport(pg: Any, selector: str) -> bool:
+    """Is the element's box at least partly inside the window (not scrolled away)?"""
+    return bool(
+        pg.eval_on_selector(
+            selector,
+            "e => { const r = e.getBoundingClientRect(); return r.bottom > 0 && r.top < window.innerHeight; }",
+        )
+    )
+
+
 def wait_for_message(pg: Any, pattern: str) -> str:
     """Wait until the message box says something matching `pattern`; return its text."""
     pg.wait_for_function("p => new RegExp(p).test(document.getElementById('message').textContent)", arg=pattern)
@@ -43,13 +53,16 @@ def test_page_draws_a_ring_per_altitude_with_no_foreign_request(
     assert record.foreign() == [], f"requests off 127.0.0.1: {record.foreign()}"
     assert record.failed == []
     assert record.errors == []
+    assert record.blocked == []
     assert path.stat().st_size > 10_000
-    # Offline furniture: a scale bar and a coordinate grid with labels, and a legend per ring.
-    assert pg.locator(".leaflet-control-scale-line").count() == 1
+    # Offline furniture: metric and nautical scale bars, a coordinate grid with labels, a legend row
+    # per ring and one per other kind of line or mark on the map.
+    assert pg.locator(".leaflet-control-scale-line").count() == 2
     assert pg.locator("path.graticule-line").count() >= 4
     assert pg.locator(".graticule-label").count() >= 2
     assert pg.locator(".tubes-legend .legend-ring").count() == len(rings)
-    assert pg.locator(".tubes-legend .legend-line").count() == 3  # slider ring, nominal, landing
+    kinds = pg.eval_on_selector_all(".tubes-legend .legend-line", "ds => ds.map(d => d.dataset.kind)")
+    assert set(kinds) == {"slider", "track", "landing", "cloud"}
     assert pg.locator("path.tube-nominal").count() == 1
     assert pg.locator("path.tube-landing").count() == 1
     # Each ring is drawn in its own altitude colour.
@@ -157,6 +170,11 @@ def test_downloads_give_the_result_as_geojson_and_kml(
         pg.click("#download-kml")
     assert "<kml" in Path(info.value.path()).read_text()
     with pg.expect_download() as info:
+        pg.click("#download-czml")
+    czml = json.loads(Path(info.value.path()).read_text())
+    assert czml[0]["id"] == "document"
+    assert sum(1 for p in czml if "polygon" in p) == len(rings_of(seeded.result))
+    with pg.expect_download() as info:
         pg.click("#open-maphtml")
     assert "<html" in Path(info.value.path()).read_text().lower()
 
@@ -178,7 +196,9 @@ def test_submitting_the_form_creates_a_tube_job(
     # A value the server refuses: its 422 names the field, and the page passes that on.
     pg.fill("#job-population", "5")
     pg.click("#submit-job")
-    assert "spec.job.population" in wait_for_message(pg, "not accepted")
+    pg.wait_for_selector("#submit-problems li[data-path='spec.job.population']")
+    assert "not accepted (HTTP 422)" in pg.inner_text("#submit-problems")
+    assert "invalid" in (pg.get_attribute("#job-population", "class") or "")
     pg.fill("#job-population", "10")
     with pg.expect_response(lambda r: r.url.endswith("/api/v1/jobs") and r.request.method == "POST") as info:
         pg.click("#submit-job")
@@ -190,8 +210,10 @@ def test_submitting_the_form_creates_a_tube_job(
     assert body["spec"]["job"]["budget"] == 5000
     assert body["spec"]["job"]["n"] == 100
     assert body["spec"]["uncertainty"][0]["half_width"] == 7.5
-    text = wait_for_message(pg, "submitted")
-    job_id = re.search(r"Job (\S+) submitted", text).group(1)  # type: ignore[union-attr]
+    job_id = str(response.json()["id"])
+    assert job_id[:8] in pg.inner_text("#submit-status")
+    assert pg.is_hidden("#submit-problems")
+    assert pg.get_attribute("#job-population", "class") in (None, ""), "a fixed field is no longer marked"
     pg.wait_for_selector(f"#job-list li[data-job-id='{job_id}']")
 
     # The server holds it, as a tube job with the edited spec.
@@ -209,15 +231,16 @@ def test_wrong_api_key_is_said_plainly(
     pg.wait_for_selector("body[data-ready='1']")
     pg.fill("#api-key", "not-the-key")
     pg.click("#submit-job")
-    text = wait_for_message(pg, "API key was rejected")
+    pg.wait_for_selector("#submit-problems:has-text('API key was rejected')")
+    text = pg.inner_text("#submit-problems")
     assert "HTTP 401" in text or "HTTP 403" in text
-    assert "error" in (pg.get_attribute("#message", "class") or "")
-    assert pg.is_visible("#message")
+    assert pg.is_visible("#submit-problems")
+    assert in_viewport(pg, "#submit-problems"), "the refusal is where the user looks: at the button"
     assert "invalid" in (pg.get_attribute("#api-key", "class") or "")
     # No key at all is caught before anything is sent.
     pg.fill("#api-key", "")
     pg.click("#submit-job")
-    wait_for_message(pg, "Enter the API key")
+    pg.wait_for_selector("#submit-problems:has-text('Enter the API key')")
 
 
 def test_missing_failed_and_running_jobs_are_said_plainly(
@@ -292,16 +315,17 @@ def test_results_without_rings_still_show_what_they_have(
     assert pg.is_disabled("#altitude-slider")
     assert "two altitudes" in pg.inner_text("#slider-info")
 
-    pg.fill("#open-id", seeded.montecarlo)
+    pg.fill("#open-id", seeded.hulls_only)
     pg.click("#open-button")
-    wait_for_message(pg, f"Showing job {seeded.montecarlo}")
+    wait_for_message(pg, f"Showing job {seeded.hulls_only}")
     n_hulls = len(rings_of(seeded.result))
     assert pg.locator("path.tube-hull").count() == n_hulls
     assert pg.locator("path.tube-nominal").count() == 0, "the previous job's layers are gone"
     assert pg.is_disabled("#altitude-slider")
-    assert pg.locator(".leaflet-overlay-pane canvas").count() == 1, "the cloud is drawn"
+    pg.wait_for_selector("body[data-cloud='1']")
+    assert pg.locator(".leaflet-cloud-pane canvas").count() == 1, "the cloud is drawn"
 
-    pg.fill("#open-id", seeded.sensitivity)
+    pg.fill("#open-id", seeded.not_geojson)
     pg.click("#open-button")
     wait_for_message(pg, "has no map result")
     assert record.errors == []

@@ -88,3 +88,84 @@ def synthetic_tube(
         }
     )
     return {"type": "FeatureCollection", "features": features}
+
+
+def _scaled_ring(ring: list[list[float]], centre: list[float], factor: float) -> list[list[float]]:
+    return [[round(centre[0] + factor * (p[0] - centre[0]), 7), round(centre[1] + factor * (p[1] - centre[1]), 7)] for p in ring]
+
+
+def _square(lon: float, lat: float, half_deg: float) -> list[list[float]]:
+    ring = [[lon - half_deg, lat - half_deg], [lon + half_deg, lat - half_deg], [lon + half_deg, lat + half_deg]]
+    ring.append([lon - half_deg, lat + half_deg])
+    return [*ring, ring[0]]
+
+
+DESCENT_MPS = 10.0  # a made-up constant descent rate for the made-up times below
+
+
+def with_future_features(tube: dict[str, Any], top_m: float = 11_000.0) -> dict[str, Any]:
+    """The tube plus what issue 14 will add, in its agreed property names (values made up).
+
+    - rings carry ``time_earliest_s`` / ``time_nominal_s`` / ``time_latest_s``;
+    - the nominal track carries ``times_s`` per vertex;
+    - ``probability`` regions (50/95/99.7 %) per altitude, shrunk copies of the rings;
+    - two ``zone`` features: one on the ground ring (reachable), one 30 km away (not);
+    - an observed ``track`` LineString and a tracked ``state`` Point.
+    """
+    features: list[dict[str, Any]] = []
+    rings = [f for f in tube["features"] if f["properties"].get("kind") == "ring"]
+    ground = min(rings, key=lambda f: f["properties"]["altitude_m"])
+    for f in tube["features"]:
+        props = dict(f["properties"])
+        if props.get("kind") == "ring":
+            t = (top_m - props["altitude_m"]) / DESCENT_MPS
+            props.update(time_earliest_s=round(0.92 * t, 1), time_nominal_s=round(t, 1), time_latest_s=round(1.08 * t, 1))
+            centre = props["nominal_lonlat"]
+            for level, factor in ((0.5, 0.35), (0.95, 0.6), (0.997, 0.8)):
+                features.append(
+                    {
+                        "type": "Feature",
+                        "geometry": {
+                            "type": "Polygon",
+                            "coordinates": [_scaled_ring(f["geometry"]["coordinates"][0], centre, factor)],
+                        },
+                        "properties": {"kind": "probability", "level": level, "altitude_m": props["altitude_m"]},
+                    }
+                )
+        if props.get("kind") == "nominal" and isinstance(props.get("altitudes_m"), list):
+            props["times_s"] = [round((top_m - h) / DESCENT_MPS, 2) for h in props["altitudes_m"]]
+        features.append({**f, "properties": props})
+    g_lon, g_lat = ground["properties"]["nominal_lonlat"]
+    features.append(
+        {
+            "type": "Feature",
+            "geometry": {"type": "Polygon", "coordinates": [_square(g_lon, g_lat, 0.004)]},
+            "properties": {
+                "kind": "zone", "name": "Village", "reachable": True, "probability": 0.12,
+                "probability_ci": [0.09, 0.15], "n_samples": 2000, "closest_m": 0.0, "altitudes_over_m": [1000.0],
+            },
+        }
+    )
+    features.append(
+        {
+            "type": "Feature",
+            "geometry": {"type": "Polygon", "coordinates": [_square(g_lon + 0.4, g_lat, 0.01)]},
+            "properties": {
+                "kind": "zone", "name": "Lake", "reachable": False, "probability": 0.0,
+                "probability_ci": [0.0, 0.0018], "n_samples": 2000, "closest_m": 28_500.0, "altitudes_over_m": [],
+            },
+        }
+    )
+    track = [p for f in tube["features"] if f["properties"].get("kind") == "nominal" for p in f["geometry"]["coordinates"]]
+    observed = [[p[0] + 0.002, p[1] + 0.001] for p in track[: len(track) // 2 : 10]]
+    features.append(
+        {"type": "Feature", "geometry": {"type": "LineString", "coordinates": observed}, "properties": {"kind": "track"}}
+    )
+    features.append(
+        {
+            "type": "Feature",
+            "geometry": {"type": "Point", "coordinates": observed[-1]},
+            "properties": {"kind": "state", "altitude_m": 5000.0, "time_s": 300.0},
+        }
+    )
+    return {"type": "FeatureCollection", "features": features}
