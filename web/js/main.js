@@ -126,6 +126,6 @@ async function start() {
 // Exposed for the browser tests and the console; nothing else on the page uses it.
 window.TubesApp = {
   state: state, interpolateRing: interpolateRing, ringArea: ringArea, distanceBearing: distanceBearing,
-  openJob: openJob, showResult: showResult,
+  openJob: openJob, showResult: showResult, renderJobs: renderJobs,
 };
 start();
