@@ -12,7 +12,7 @@ export function addCursorReadout(map) {
   control.onAdd = function () {
     var box = L.DomUtil.create("div", "tubes-cursor");
     box.id = "cursor-readout";
-    box.textContent = "Move over the map for coordinates; click to copy a point.";
+    box.textContent = isPhone() ? "Tap the map for coordinates (copied)." : "Move over the map for coordinates; click to copy a point.";
     return box;
   };
   control.addTo(map);
@@ -20,7 +20,18 @@ export function addCursorReadout(map) {
   return control;
 }
 
-function showCursor(latlng) {
+export function isPhone() { return window.matchMedia("(max-width: 700px)").matches; }
+
+/** Fold the phone's panel sheet away (true) or bring it back; the map takes the freed space. */
+export function setPanelFolded(folded) {
+  document.body.classList.toggle("panel-folded", folded);
+  var button = $("panel-toggle");
+  button.setAttribute("aria-expanded", String(!folded));
+  button.textContent = folded ? "☰ Panel" : "✕ Map";
+  if (state.map) state.map.invalidateSize();
+}
+
+export function showCursor(latlng) {
   var p = fmtLatLon(latlng.lat, wrapLon(latlng.lng));
   var box = $("cursor-readout");
   box.textContent = "";
@@ -44,6 +55,7 @@ function ringsAt(latlng) {
 export function addClickToCopy(map) {
   map.on("click", async function (e) {
     if (state.measuring) return;
+    showCursor(e.latlng);  // on a phone there is no hover: a tap says where
     var lon = wrapLon(e.latlng.lng), p = fmtLatLon(e.latlng.lat, lon);
     var inside = ringsAt(e.latlng);
     var copied = await copyText(p.plain);

@@ -3,6 +3,7 @@
 import { state, say } from "./state.js";
 import { API, apiKey, jobIdOf, reason, request } from "./api.js";
 import { showResult } from "./layers.js";
+import { isPhone, setPanelFolded } from "./controls.js";
 import { $, el, fmtDuration, fmtInt, num } from "./util.js";
 
 var POLL_ACTIVE_MS = 1500;   // while a job runs, so the progress bar moves
@@ -217,6 +218,8 @@ export async function openJob(id, known) {
     return;
   }
   state.currentId = id;
+  // On a phone the result is on the map: fold the panel sheet away so it does not cover the tube.
+  if (isPhone()) setPanelFolded(true);
   var res = showResult(result.data, Object.assign({ id: id }, job));
   showResultPanel(id, job, result.data, res);
   renderJobs();

@@ -194,10 +194,13 @@ function drawTrack(res, f) {
   // Ticks: every minute of flight when the track has times, else every 1,000 m of altitude.
   var ticks = [];
   if (times) {
-    var step = times[times.length - 1] - times[0] > 1200 ? 120 : 60, levels = [];
+    // About eight ticks whatever the descent's length: 30 s, 1, 2, 3, 5 or 10 min apart.
+    var span = times[times.length - 1] - times[0], levels = [];
+    var step = [30, 60, 120, 180, 300, 600].filter(function (s) { return span / s <= 8; })[0] || 600;
     for (var t = Math.ceil(times[0] / step) * step; t <= times[times.length - 1]; t += step) if (t > times[0]) levels.push(t);
     ticks = ticksAlong(coords, times, levels).map(function (k) { return Object.assign(k, { text: fmtT(k.level) }); });
     res.trackTicks = "time";
+    res.tickStep_s = step;
   } else if (heights) {
     var hi = Math.max.apply(null, heights), lo = Math.min.apply(null, heights), hl = [];
     for (var h = Math.floor(hi / 1000) * 1000; h > lo; h -= 1000) if (h < hi) hl.push(h);

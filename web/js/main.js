@@ -16,7 +16,9 @@
 import { state, say } from "./state.js";
 import { API, reason, request } from "./api.js";
 import { setUpBasemap } from "./basemap.js";
-import { addClickToCopy, addCursorReadout, addMeasureTool, addNorthArrow, addScaleBars } from "./controls.js";
+import {
+  addClickToCopy, addCursorReadout, addMeasureTool, addNorthArrow, addScaleBars, setPanelFolded,
+} from "./controls.js";
 import { loadCase, scheduleEstimate, setKindLabel, submitForm } from "./form.js";
 import { openJob, poll, renderJobs, startClock, waitFor } from "./jobs.js";
 import { interpolateRing, ringArea, distanceBearing } from "./geo.js";
@@ -80,13 +82,7 @@ function setContrast(on) {
 
 function setUpPanelFold() {
   // On a phone the panel is a sheet over the map's lower half; this folds it away and back.
-  var button = $("panel-toggle");
-  button.onclick = function () {
-    var folded = document.body.classList.toggle("panel-folded");
-    button.setAttribute("aria-expanded", String(!folded));
-    button.textContent = folded ? "☰ Panel" : "✕ Map";
-    setTimeout(function () { state.map.invalidateSize(); }, 50);
-  };
+  $("panel-toggle").onclick = function () { setPanelFolded(!document.body.classList.contains("panel-folded")); };
 }
 
 async function start() {
