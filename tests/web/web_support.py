@@ -96,9 +96,10 @@ def hulls_of(tube: dict[str, Any]) -> dict[str, Any]:
 
 
 # A tube small enough for a test (about 20 s on 2 cores, much of it numba compiling in the worker) yet
-# real: three rings on the engine's common angular grid, a Monte Carlo check, the track and the landing.
+# real: three rings on the engine's common angular grid (the lowest on the ground), a Monte Carlo
+# check, the track and the landing.
 TEST_TUBE_JOB: dict[str, Any] = {
-    "altitudes_m": [8000, 5000, 2500],
+    "altitudes_m": [8000, 4000, 1000],  # down to CE-5's ground: the landing footprint
     "population": 10,
     "generations": 2,
     "n": 100,
