@@ -4,7 +4,7 @@ import { state, say } from "./state.js";
 import { API, apiKey, jobIdOf, reason, request } from "./api.js";
 import { showResult } from "./layers.js";
 import { isPhone, setPanelFolded } from "./controls.js";
-import { $, el, fmtDuration, fmtInt, num } from "./util.js";
+import { $, el, fmtDuration, fmtInt, fmtT, num } from "./util.js";
 
 var POLL_ACTIVE_MS = 1500;   // while a job runs, so the progress bar moves
 var POLL_IDLE_MS = 10000;    // otherwise, to notice jobs submitted elsewhere (CLI, other tabs)
@@ -251,9 +251,10 @@ function summaryOf(job, fc, res) {
   if (ground) parts.push("Ground ring (landing footprint) " + (ground.area / 1e6).toPrecision(3) + " km²");
   if (res.landing) {
     parts.push("nominal landing " + res.landing.lat.toFixed(5) + ", " + res.landing.lon.toFixed(5) +
-      (res.landing.time_s !== null ? " at T+" + fmtDuration(res.landing.time_s) : ""));
+      (res.landing.time_s !== null ? " at " + fmtT(res.landing.time_s) + " after deployment" : ""));
   }
-  if (num(job.simulations_used) !== null) parts.push(fmtInt(job.simulations_used) + " simulations");
+  var sims = num(job.simulations_used);
+  if (sims !== null) parts.push(fmtInt(sims) + (sims === 1 ? " simulation" : " simulations"));
   if (job.timings && num(job.timings.run_s) !== null) parts.push("ran " + fmtDuration(job.timings.run_s));
   return parts.join("; ") + (parts.length ? "." : "");
 }
