@@ -10,7 +10,7 @@ var POLL_ACTIVE_MS = 1500;   // while a job runs, so the progress bar moves
 var POLL_IDLE_MS = 10000;    // otherwise, to notice jobs submitted elsewhere (CLI, other tabs)
 // The job we wait for is asked for by id this often: its first ring must be on screen within 1 s
 // of the result being ready (the status is a cached read on the server, cheap to ask).
-var POLL_PENDING_MS = 400;
+var POLL_PENDING_MS = 250;
 
 function jobItem(id) {
   var li = state.jobItems.get(id);
