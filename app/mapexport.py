@@ -219,7 +219,12 @@ def _draw(fmap: folium.Map, features: Sequence[dict[str, Any]]) -> None:
         for feature in sorted((f for f in features if role(f) == kind), key=_altitude_key):
             props = props_of(feature)
             name = title(feature, ground)
-            tip = folium.Tooltip(f"<b>{html.escape(name)}</b><br>" + ring_label(props).split("<br>", 1)[-1])
+            text = f"<b>{html.escape(name)}</b><br>" + ring_label(props).split("<br>", 1)[-1]
+
+            def tip(text: str = text) -> folium.Tooltip:
+                # A new one per layer: a folium element has one parent, a shared one breaks the page.
+                return folium.Tooltip(text)
+
             colour = colour_of(feature)
             geometry = feature["geometry"]
             if kind in ("ring", "hull", "ellipse", "probability", "zone"):
@@ -239,7 +244,7 @@ def _draw(fmap: folium.Map, features: Sequence[dict[str, Any]]) -> None:
                     zc = accent("zone_reachable" if props.get("reachable") else "zone_unreachable")
                     style.update(color=zc, fillColor=zc, fillOpacity=0.25)
                     layer_name = "Hazard zones"
-                folium.GeoJson(feature, style_function=lambda _f, s=style: s, tooltip=tip).add_to(group(layer_name))
+                folium.GeoJson(feature, style_function=lambda _f, s=style: s, tooltip=tip()).add_to(group(layer_name))
             elif kind == "cloud" and geometry.get("type") in ("MultiPoint", "Point"):
                 pts = geometry["coordinates"] if geometry["type"] == "MultiPoint" else [geometry["coordinates"]]
                 layer = group("Monte Carlo cloud")
@@ -253,9 +258,9 @@ def _draw(fmap: folium.Map, features: Sequence[dict[str, Any]]) -> None:
                 cep = number(props.get("cep_m"))
                 if cep is not None:
                     folium.Circle(
-                        [lat, lon], radius=cep, color=accent("cep"), weight=1.5, fill=False, tooltip=tip
+                        [lat, lon], radius=cep, color=accent("cep"), weight=1.5, fill=False, tooltip=tip()
                     ).add_to(layer)
-                folium.CircleMarker([lat, lon], radius=3, color=accent("cep"), fill=True, tooltip=tip).add_to(layer)
+                folium.CircleMarker([lat, lon], radius=3, color=accent("cep"), fill=True, tooltip=tip()).add_to(layer)
             elif kind in ("point", "observed", "landing") and geometry.get("type") == "Point":
                 lon, lat = geometry["coordinates"][:2]
                 fill = {"point": "#111111", "observed": accent("observed"), "landing": accent("landing")}[kind]
@@ -267,7 +272,7 @@ def _draw(fmap: folium.Map, features: Sequence[dict[str, Any]]) -> None:
                     fill=True,
                     fill_color=fill,
                     fill_opacity=1.0,
-                    tooltip=f"{name} {lat:.5f}°, {lon:.5f}°" if kind == "landing" else tip,
+                    tooltip=f"{name} {lat:.5f}°, {lon:.5f}°" if kind == "landing" else tip(),
                 ).add_to(group({"point": "Nominal points", "observed": "Track", "landing": "Landing point"}[kind]))
             elif kind in ("track", "observed"):
                 line = {"color": accent("track" if kind == "track" else "observed"), "weight": 2, "dashArray": "6 4"}
@@ -283,7 +288,11 @@ def _legend_rows(features: Sequence[dict[str, Any]]) -> list[tuple[str, str, str
     low, high = _altitude_range(features)
     ground = ground_altitude_m(features)
     rows: list[tuple[str, str, str, str]] = []
-    for f in sorted((f for f in features if role(f) in ("ring", "hull")), key=_altitude_key, reverse=True):
+    has_rings = any(role(f) == "ring" for f in features)
+    # Highest first, one row per altitude: rings, or (for a Monte Carlo job) its convex hulls.
+    shown = [f for f in features if role(f) == "ring" or (not has_rings and role(f) == "hull")]
+    shown = [f for f in shown if props_of(f).get("kind") != "concave_hull"]
+    for f in sorted(shown, key=_altitude_key):
         alt = number(props_of(f).get("altitude_m"))
         colour = altitude_colour(alt if alt is not None else low, low, high)
         label = f"{alt:,.0f} m" if alt is not None else "ring"
@@ -294,7 +303,7 @@ def _legend_rows(features: Sequence[dict[str, Any]]) -> list[tuple[str, str, str
         rows.append((colour, label, "solid" if role(f) == "ring" else "dashed", role(f)))
     present = {role(f) for f in features}
     extras = (
-        ("ellipse", accent("ellipse"), "Monte Carlo ellipses 50/95/99.7 %", "dotted"),
+        ("ellipse", altitude_colour(high, low, high), "Monte Carlo ellipses 50/95/99.7 % (altitude colour)", "dotted"),
         ("mean", accent("cep"), "CEP circle", "solid"),
         ("probability", accent("probability"), "probability regions", "solid"),
         ("zone", accent("zone_reachable"), "hazard zone (reachable)", "solid"),

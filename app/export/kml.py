@@ -200,7 +200,7 @@ def to_kml(collection: dict[str, Any], name: str = "reachable tube", *, extrude:
         if r == "hull":
             return altitude_style("hull", alt, 1.5, None)
         if r == "ellipse":
-            return fixed_style("ellipse", accent("ellipse"), 1.5)
+            return altitude_style("ellipse", alt, 1.5, None)
         if r == "probability":
             return fixed_style("probability", accent("probability"), 2, 0.15)
         if r == "zone":

@@ -70,7 +70,7 @@ def test_map_html_opens_offline_and_draws_every_ring(
         assert errors == []
         for alt, colour in ring_colours(seeded.result).items():
             assert pg.locator(f".leaflet-overlay-pane path[stroke='{colour}']").count() >= 1, alt
-        assert pg.locator(".tubes-legend div").count() == len(ring_colours(seeded.result))
+        assert pg.locator(".tubes-legend .legend-ring").count() == len(ring_colours(seeded.result))
         assert pg.locator(".leaflet-control-scale-line").count() >= 1
         assert pg.locator(".graticule-label").count() >= 2
     finally:
@@ -104,8 +104,12 @@ def test_server_exposes_the_empty_tile_url(live_server: LiveServer) -> None:
 
 
 def test_page_and_assets_are_served_and_nothing_else(live_server: LiveServer) -> None:
-    assert httpx.get(live_server.url + "/").text.count("/web/vendor/leaflet/leaflet.js") == 1
-    for asset in ("app.js", "style.css", "graticule.js", "vendor/leaflet/leaflet.css", "vendor/leaflet/LICENSE"):
+    page = httpx.get(live_server.url + "/").text
+    assert page.count("/web/vendor/leaflet/leaflet.js") == 1
+    assert '<script type="module" src="/web/js/main.js">' in page
+    modules = sorted(p.name for p in (LEAFLET_DIR.parents[1] / "js").glob("*.js"))
+    assert {"main.js", "form.js", "jobs.js", "layers.js", "controls.js", "basemap.js", "palette.js"} <= set(modules)
+    for asset in ("style.css", "graticule.js", "vendor/leaflet/leaflet.css", "vendor/leaflet/LICENSE", *(f"js/{m}" for m in modules)):
         assert httpx.get(f"{live_server.url}/web/{asset}").status_code == 200, asset
     for escape in ("../app/config.py", "%2e%2e/app/config.py", "..%2fapp%2fconfig.py", "nope.js"):
         assert httpx.get(f"{live_server.url}/web/{escape}").status_code == 404, escape
@@ -157,9 +161,12 @@ def test_builder_copes_with_any_subset() -> None:
 
 
 def test_altitude_colours_span_the_palette() -> None:
+    from app.export.palette import stops
+
     assert altitude_colour(0, 0, 10) == "#440154"
-    assert altitude_colour(10, 0, 10) == "#fde725"
+    assert altitude_colour(10, 0, 10) == stops("standard")[-1] == "#7ad151", "viridis up to 0.8: no light yellow"
     assert altitude_colour(5, 5, 5) == altitude_colour(0, -1, 1)
+    assert altitude_colour(0, 0, 10, "contrast") == "#000000"
 
 
 def test_config_endpoint_reports_the_tile_url_setting(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:

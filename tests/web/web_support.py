@@ -178,7 +178,7 @@ def block_network(context: Any, record: PageRecord) -> None:
 
     def route(r: Any) -> None:
         parts = urlsplit(r.request.url)
-        if parts.scheme in ("data", "blob", "about") or parts.hostname == "127.0.0.1":
+        if parts.scheme in ("data", "blob", "about", "file") or parts.hostname == "127.0.0.1":
             r.continue_()
         else:
             record.blocked.append(r.request.url)

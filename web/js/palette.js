@@ -11,7 +11,7 @@ export const PALETTES = /* palette-json */ {
   "contrast": {"stops": ["#000000", "#0072b2", "#009e73", "#d55e00", "#cc0077"], "weight": 3.5, "fill_opacity": 0.06},
   "accents": {"slider": "#d62728", "landing": "#d62728", "track": "#111111", "cloud_low": "#555555",
               "probability": "#7b3294", "zone_reachable": "#c62828", "zone_unreachable": "#2e7d32",
-              "ellipse": "#8c2d04", "cep": "#0b5394", "observed": "#e65100"}
+              "cep": "#0b5394", "observed": "#e65100"}
 } /* end-palette-json */;
 
 /** Colour of `alt` on a palette's ramp, linear between the lowest and highest altitude shown. */
