@@ -99,7 +99,9 @@ def test_kml_of_a_monte_carlo_job_and_of_a_simulation(live_server: LiveServer, s
     assert doc is not None
     mc = folders(doc)["Monte Carlo"]
     result = seeded.results["montecarlo"]
-    n_polys = sum(1 for f in result["features"] if f["properties"]["kind"] in ("convex_hull", "concave_hull", "ellipse"))
+    n_polys = sum(
+        1 for f in result["features"] if f["properties"]["kind"] in ("convex_hull", "concave_hull", "ellipse")
+    )
     n_means = sum(1 for f in result["features"] if f["properties"]["kind"] == "mean" and f["properties"].get("cep_m"))
     # Hulls and ellipses, plus a CEP circle with every mean.
     assert len(list(mc.iter(f"{K}Polygon"))) == n_polys + n_means
@@ -151,7 +153,9 @@ def test_czml_of_a_tube_over_the_api(live_server: LiveServer, seeded: SeededJobs
 def test_czml_is_time_tagged_when_the_result_has_times(live_server: LiveServer, seeded: SeededJobs) -> None:
     future = httpx.get(f"{live_server.url}/api/v1/jobs/{seeded.future}/result").json()
     packets = to_czml(future)
-    rings = {f["properties"]["altitude_m"]: f["properties"] for f in future["features"] if f["properties"]["kind"] == "ring"}
+    rings = {
+        f["properties"]["altitude_m"]: f["properties"] for f in future["features"] if f["properties"]["kind"] == "ring"
+    }
 
     def parse(t: str) -> datetime:
         return datetime.fromisoformat(t.replace("Z", "+00:00"))
@@ -202,7 +206,9 @@ def test_standalone_map_of_a_monte_carlo_job_offline(
         pg.wait_for_selector(".leaflet-overlay-pane path")
         result = seeded.results["montecarlo"]
         n_ellipses = sum(1 for f in result["features"] if f["properties"]["kind"] == "ellipse")
-        n_means = sum(1 for f in result["features"] if f["properties"]["kind"] == "mean" and f["properties"].get("cep_m"))
+        n_means = sum(
+            1 for f in result["features"] if f["properties"]["kind"] == "mean" and f["properties"].get("cep_m")
+        )
         dashes = pg.eval_on_selector_all(
             ".leaflet-overlay-pane path", "ps => ps.map(p => p.getAttribute('stroke-dasharray'))"
         )

@@ -109,7 +109,13 @@ def test_page_and_assets_are_served_and_nothing_else(live_server: LiveServer) ->
     assert '<script type="module" src="/web/js/main.js">' in page
     modules = sorted(p.name for p in (LEAFLET_DIR.parents[1] / "js").glob("*.js"))
     assert {"main.js", "form.js", "jobs.js", "layers.js", "controls.js", "basemap.js", "palette.js"} <= set(modules)
-    for asset in ("style.css", "graticule.js", "vendor/leaflet/leaflet.css", "vendor/leaflet/LICENSE", *(f"js/{m}" for m in modules)):
+    for asset in (
+        "style.css",
+        "graticule.js",
+        "vendor/leaflet/leaflet.css",
+        "vendor/leaflet/LICENSE",
+        *(f"js/{m}" for m in modules),
+    ):
         assert httpx.get(f"{live_server.url}/web/{asset}").status_code == 200, asset
     for escape in ("../app/config.py", "%2e%2e/app/config.py", "..%2fapp%2fconfig.py", "nope.js"):
         assert httpx.get(f"{live_server.url}/web/{escape}").status_code == 404, escape
@@ -124,6 +130,8 @@ def test_tile_url_setting(monkeypatch: pytest.MonkeyPatch) -> None:
     assert get_settings().tile_url == ""
     monkeypatch.setenv("TUBES_TILE_URL", "http://tiles.example/{z}/{x}/{y}.png")
     assert get_settings().tile_url == "http://tiles.example/{z}/{x}/{y}.png"
+
+
 def test_builder_without_basemap_references_nothing_outside() -> None:
     page_html = build_map_html(synthetic_tube(), None)
     assert not EXTERNAL_ASSET.search(page_html)

@@ -165,7 +165,9 @@ def test_a_body_over_the_limit_is_a_413_at_the_button(page: tuple[Any, PageRecor
     assert in_viewport(pg, "#submit-problems")
 
 
-def test_a_queue_that_is_down_is_a_503_at_the_button(page: tuple[Any, PageRecord], brokerless_server: LiveServer) -> None:
+def test_a_queue_that_is_down_is_a_503_at_the_button(
+    page: tuple[Any, PageRecord], brokerless_server: LiveServer
+) -> None:
     pg, _ = page
     fresh(pg, brokerless_server.url)
     pg.fill("#api-key", API_KEY)

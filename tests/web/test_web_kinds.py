@@ -53,7 +53,9 @@ def test_simulate_draws_the_track_with_ticks_and_the_landing_on_the_ground(
     assert pg.locator("path.tube-nominal").count() == 1
     # The simulate track has altitudes but no times yet: one tick per 1,000 m passed.
     heights = [p[2] for p in track["geometry"]["coordinates"]]
-    expected = [h for h in range(int(max(heights) // 1000 * 1000), int(min(heights)), -1000) if min(heights) < h < max(heights)]
+    expected = [
+        h for h in range(int(max(heights) // 1000 * 1000), int(min(heights)), -1000) if min(heights) < h < max(heights)
+    ]
     ticks = pg.eval_on_selector_all(".track-tick span", "ts => ts.map(t => t.textContent)")
     assert ticks == [f"{h:,} m" for h in expected]
     for layer in ("#toggle-montecarlo", "#toggle-hulls", "#toggle-ellipses"):
@@ -106,8 +108,8 @@ def test_monte_carlo_draws_cloud_hulls_ellipses_and_cep(
     assert "(ground)" in pg.inner_text("#altitude-toggles label:last-child")
     # The CEP circle's radius on screen is the result's cep_m (Leaflet draws it in metres).
     radius_m = pg.evaluate(
-        """() => { const r = TubesApp.state.result; const c = r.entries.find(e => e.layer.getRadius && e.layer.options.className === 'mc-cep');
-                   return c.layer.getRadius(); }"""
+        """() => TubesApp.state.result.entries
+                 .find(e => e.layer.getRadius && e.layer.options.className === 'mc-cep').layer.getRadius()"""
     )
     assert any(math.isclose(radius_m, m["properties"]["cep_m"]) for m in means)
     # One altitude off hides all of its layers; the group toggle hides every ellipse.
@@ -129,7 +131,8 @@ def test_monte_carlo_draws_cloud_hulls_ellipses_and_cep(
     e95 = next(f for f in features(result, "ellipse") if f["properties"]["probability"] == 0.95)
     p = e95["properties"]
     assert any(
-        f"95 % ellipse {p['altitude_m']:,.0f} m" in t and f"{round(p['semi_major_m']):,} m × {round(p['semi_minor_m']):,} m" in t
+        f"95 % ellipse {p['altitude_m']:,.0f} m" in t
+        and f"{round(p['semi_major_m']):,} m × {round(p['semi_minor_m']):,} m" in t
         for t in tips
     ), tips
     assert record.errors == [] and record.blocked == []
@@ -193,8 +196,15 @@ def test_tube_draws_probability_regions_zones_track_and_crossing_times(
     assert order[-1] is True and sum(order) == 1
     screenshot(pg, f"kind-tube-future-{pg.viewport_size['width']}.png")
     show_panel(pg, True)
-    for toggle in ("#toggle-slider", "#toggle-nominal", "#toggle-landing", "#toggle-probability", "#toggle-zones",
-                   "#toggle-observed", "#toggle-montecarlo"):
+    for toggle in (
+        "#toggle-slider",
+        "#toggle-nominal",
+        "#toggle-landing",
+        "#toggle-probability",
+        "#toggle-zones",
+        "#toggle-observed",
+        "#toggle-montecarlo",
+    ):
         pg.uncheck(toggle)
     assert pg.locator("path.tube-probability").count() == 0
     assert pg.locator("path.tube-zone").count() == 0
@@ -206,9 +216,11 @@ def test_tube_draws_probability_regions_zones_track_and_crossing_times(
     show_panel(pg, False)
     text = hover_tooltip(pg, "path.tube-ring")
     t = (11_000 - top["properties"]["altitude_m"]) / 10.0  # web_synthetic's made-up crossing times
+
     def fmt(s: float) -> str:
         m, sec = divmod(round(s), 60)
         return f"T+{m}:{sec:02d}"
+
     assert f"crossing {fmt(0.92 * t)} – {fmt(1.08 * t)}, nominal {fmt(t)}" in text
     assert "radius ≈" in text and "(equal area)" in text
     assert record.errors == [] and record.blocked == []

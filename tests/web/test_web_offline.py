@@ -47,9 +47,17 @@ def test_docs_assets_are_vendored(live_server: LiveServer) -> None:
     redoc = httpx.get(live_server.url + "/redoc").text
     assert "/web/vendor/swagger-ui/swagger-ui-bundle.js" in docs and "cdn" not in docs.lower()
     assert "/web/vendor/redoc/redoc.standalone.js" in redoc and "fonts.googleapis" not in redoc
-    for asset in ("swagger-ui/swagger-ui-bundle.js", "swagger-ui/swagger-ui.css", "swagger-ui/LICENSE",
-                  "redoc/redoc.standalone.js", "redoc/LICENSE", "world-atlas/countries-50m.json",
-                  "world-atlas/LICENSE", "topojson-client/topojson-client.min.js", "topojson-client/LICENSE"):
+    for asset in (
+        "swagger-ui/swagger-ui-bundle.js",
+        "swagger-ui/swagger-ui.css",
+        "swagger-ui/LICENSE",
+        "redoc/redoc.standalone.js",
+        "redoc/LICENSE",
+        "world-atlas/countries-50m.json",
+        "world-atlas/LICENSE",
+        "topojson-client/topojson-client.min.js",
+        "topojson-client/LICENSE",
+    ):
         assert httpx.get(f"{live_server.url}/web/vendor/{asset}").status_code == 200, asset
 
 
@@ -62,8 +70,9 @@ def test_world_layer_is_the_background_without_tiles(
     assert pg.locator(".leaflet-world-pane canvas").count() == 1
     # Land is painted: the pixel at the tube (Inner Mongolia) is the land colour, not the sea.
     colour = pg.evaluate(
-        """() => { const c = document.querySelector('.leaflet-world-pane canvas'), ctx = c.getContext('2d');
-                   const d = ctx.getImageData(c.width / 2, c.height / 2, 1, 1).data; return [d[0], d[1], d[2], d[3]]; }"""
+        """() => { const c = document.querySelector('.leaflet-world-pane canvas');
+                   const d = c.getContext('2d').getImageData(c.width / 2, c.height / 2, 1, 1).data;
+                   return [d[0], d[1], d[2], d[3]]; }"""
     )
     assert colour[3] == 255 and colour[:3] == [0xF4, 0xF1, 0xE8]
     assert "Natural Earth" in pg.inner_text(".leaflet-control-attribution")

@@ -54,7 +54,11 @@ def haversine(lat1: float, lon1: float, lat2: float, lon2: float) -> tuple[float
     f1, f2, dl = math.radians(lat1), math.radians(lat2), math.radians(lon2 - lon1)
     h = math.sin((f2 - f1) / 2) ** 2 + math.cos(f1) * math.cos(f2) * math.sin(dl / 2) ** 2
     d = 2 * R_EARTH_M * math.asin(math.sqrt(h))
-    b = math.degrees(math.atan2(math.sin(dl) * math.cos(f2), math.cos(f1) * math.sin(f2) - math.sin(f1) * math.cos(f2) * math.cos(dl)))
+    b = math.degrees(
+        math.atan2(
+            math.sin(dl) * math.cos(f2), math.cos(f1) * math.sin(f2) - math.sin(f1) * math.cos(f2) * math.cos(dl)
+        )
+    )
     return d, b % 360
 
 
@@ -70,7 +74,9 @@ def test_cursor_position_in_decimal_degrees_and_degrees_minutes(
 ) -> None:
     pg, _ = page
     open_job(pg, live_server, seeded.finished)
-    lon, lat = next(f for f in seeded.result["features"] if f["properties"]["kind"] == "landing")["geometry"]["coordinates"]
+    lon, lat = next(f for f in seeded.result["features"] if f["properties"]["kind"] == "landing")["geometry"][
+        "coordinates"
+    ]
     x, y = pixel_of(pg, lat, lon)
     pg.mouse.move(x, y)
     decimal = pg.inner_text("#cursor-readout .cursor-decimal")

@@ -91,7 +91,10 @@ def synthetic_tube(
 
 
 def _scaled_ring(ring: list[list[float]], centre: list[float], factor: float) -> list[list[float]]:
-    return [[round(centre[0] + factor * (p[0] - centre[0]), 7), round(centre[1] + factor * (p[1] - centre[1]), 7)] for p in ring]
+    return [
+        [round(centre[0] + factor * (p[0] - centre[0]), 7), round(centre[1] + factor * (p[1] - centre[1]), 7)]
+        for p in ring
+    ]
 
 
 def _square(lon: float, lat: float, half_deg: float) -> list[list[float]]:
@@ -119,7 +122,9 @@ def with_future_features(tube: dict[str, Any], top_m: float = 11_000.0) -> dict[
         props = dict(f["properties"])
         if props.get("kind") == "ring":
             t = (top_m - props["altitude_m"]) / DESCENT_MPS
-            props.update(time_earliest_s=round(0.92 * t, 1), time_nominal_s=round(t, 1), time_latest_s=round(1.08 * t, 1))
+            props.update(
+                time_earliest_s=round(0.92 * t, 1), time_nominal_s=round(t, 1), time_latest_s=round(1.08 * t, 1)
+            )
             centre = props["nominal_lonlat"]
             for level, factor in ((0.5, 0.35), (0.95, 0.6), (0.997, 0.8)):
                 features.append(
@@ -141,8 +146,14 @@ def with_future_features(tube: dict[str, Any], top_m: float = 11_000.0) -> dict[
             "type": "Feature",
             "geometry": {"type": "Polygon", "coordinates": [_square(g_lon, g_lat, 0.004)]},
             "properties": {
-                "kind": "zone", "name": "Village", "reachable": True, "probability": 0.12,
-                "probability_ci": [0.09, 0.15], "n_samples": 2000, "closest_m": 0.0, "altitudes_over_m": [1000.0],
+                "kind": "zone",
+                "name": "Village",
+                "reachable": True,
+                "probability": 0.12,
+                "probability_ci": [0.09, 0.15],
+                "n_samples": 2000,
+                "closest_m": 0.0,
+                "altitudes_over_m": [1000.0],
             },
         }
     )
@@ -151,15 +162,27 @@ def with_future_features(tube: dict[str, Any], top_m: float = 11_000.0) -> dict[
             "type": "Feature",
             "geometry": {"type": "Polygon", "coordinates": [_square(g_lon + 0.4, g_lat, 0.01)]},
             "properties": {
-                "kind": "zone", "name": "Lake", "reachable": False, "probability": 0.0,
-                "probability_ci": [0.0, 0.0018], "n_samples": 2000, "closest_m": 28_500.0, "altitudes_over_m": [],
+                "kind": "zone",
+                "name": "Lake",
+                "reachable": False,
+                "probability": 0.0,
+                "probability_ci": [0.0, 0.0018],
+                "n_samples": 2000,
+                "closest_m": 28_500.0,
+                "altitudes_over_m": [],
             },
         }
     )
-    track = [p for f in tube["features"] if f["properties"].get("kind") == "nominal" for p in f["geometry"]["coordinates"]]
+    track = [
+        p for f in tube["features"] if f["properties"].get("kind") == "nominal" for p in f["geometry"]["coordinates"]
+    ]
     observed = [[p[0] + 0.002, p[1] + 0.001] for p in track[: len(track) // 2 : 10]]
     features.append(
-        {"type": "Feature", "geometry": {"type": "LineString", "coordinates": observed}, "properties": {"kind": "track"}}
+        {
+            "type": "Feature",
+            "geometry": {"type": "LineString", "coordinates": observed},
+            "properties": {"kind": "track"},
+        }
     )
     features.append(
         {

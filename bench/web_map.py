@@ -1,0 +1,188 @@
+"""The map's two numbers in Debian's chromium: first ring on screen after the result is ready, and
+the time of one altitude-slider step. Prints one JSON object.
+
+    python bench/web_map.py                                   # 10 rings x 360 vertices, 2,000 MC points each
+    python bench/web_map.py --altitudes 40 --vertices 720 --points 5000 --steps 500 --runs 5
+    python bench/web_map.py --viewport 390x844                # a phone
+
+It starts the API (uvicorn of app.api.main:create_app, SQLite store in a temporary directory, no
+worker: the result is written through the real JobStore), opens the page on a job that is still
+running, marks the job succeeded with a synthetic tube of the given size (tests/web/web_synthetic.py,
+the engine's GeoJSON shape), and reads the page's performance.now() stamps. "ready_to_first_ring_s"
+runs from the store's commit to the first frame with the rings (wall clock, one machine); it
+includes the page's poll interval (250 ms) and the server's status cache (0.25 s). A slider step
+is the input handler plus the style and layout it forces.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.request
+from pathlib import Path
+from typing import Any
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(REPO), str(REPO / "tests" / "web")]
+
+from web_support import CHROMIUM_ARGS, PageRecord, block_network  # noqa: E402
+from web_synthetic import synthetic_tube  # noqa: E402
+
+from app.store import JobStore  # noqa: E402
+
+STEPS_JS = """async (n) => {
+  const s = document.getElementById('altitude-slider'), lo = Number(s.min), hi = Number(s.max);
+  const path = document.querySelector('path.tube-slider-ring'), out = [];
+  for (let i = 0; i < n; i++) {
+    const t0 = performance.now();
+    s.value = String(lo + (hi - lo) * ((i * 37) % n) / n);
+    s.dispatchEvent(new Event('input'));
+    path.getBoundingClientRect();
+    out.push(performance.now() - t0);
+    if (i % 20 === 0) await new Promise(r => requestAnimationFrame(r));
+  }
+  return out;
+}"""
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+def quantile(values: list[float], q: float) -> float:
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, int(q * len(ordered)))]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--altitudes", type=int, default=10, help="rings in the tube")
+    ap.add_argument("--vertices", type=int, default=360, help="vertices per ring")
+    ap.add_argument("--points", type=int, default=2000, help="Monte Carlo points per altitude")
+    ap.add_argument("--steps", type=int, default=200, help="slider steps to time")
+    ap.add_argument("--runs", type=int, default=3, help="first-ring measurements")
+    ap.add_argument("--viewport", default="1440x900", help="window size, WxH")
+    ap.add_argument("--chromium", default="/usr/bin/chromium")
+    args = ap.parse_args()
+
+    from playwright.sync_api import sync_playwright
+
+    width, height = (int(v) for v in args.viewport.split("x"))
+    top = 1000.0 * (args.altitudes + 1)
+    tube = synthetic_tube(
+        altitudes_m=tuple(top - 1000.0 * (i + 1) for i in range(args.altitudes)),
+        n_vertices=args.vertices,
+        n_mc=args.points,
+    )
+    with tempfile.TemporaryDirectory() as tmp:
+        store_url = f"sqlite:///{tmp}/tubes.sqlite"
+        port = free_port()
+        env = {
+            **os.environ,
+            "DATABASE_URL": store_url,
+            "TUBES_DATA_DIR": tmp,
+            "TUBES_API_KEYS": "bench",
+            "TUBES_TILE_URL": "",
+            "TUBES_SWEEP_INTERVAL_S": "0",
+            "TUBES_EMBEDDED_WORKER": "false",
+        }
+        env.pop("REDIS_URL", None)
+        server = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "uvicorn",
+                "--factory",
+                "app.api.main:create_app",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                str(port),
+                "--log-level",
+                "warning",
+            ],
+            cwd=REPO,
+            env=env,
+        )
+        url = f"http://127.0.0.1:{port}"
+        try:
+            for _ in range(300):
+                try:
+                    urllib.request.urlopen(url + "/api/v1/config", timeout=1)
+                    break
+                except OSError:
+                    time.sleep(0.2)
+            store = JobStore(store_url)
+            store.create_schema()
+            firsts: list[dict[str, Any]] = []
+            with sync_playwright() as pw:
+                browser = pw.chromium.launch(executable_path=args.chromium, args=CHROMIUM_ARGS)
+                phone = width < 700
+                context = browser.new_context(
+                    viewport={"width": width, "height": height},
+                    **({"has_touch": True, "is_mobile": True, "device_scale_factor": 2} if phone else {}),
+                )
+                block_network(context, PageRecord())
+                pg = context.new_page()
+                for run in range(args.runs):
+                    job_id = f"bench-{run}-{time.time_ns()}"
+                    store.create_job(job_id, "tube", {"name": "ce5"})
+                    store.claim(job_id, "bench", stale_after_s=3600, max_attempts=3)
+                    pg.goto("about:blank")
+                    pg.goto(f"{url}/#job={job_id}")
+                    pg.wait_for_function("window.TubesApp && TubesApp.state.pendingOpen !== null", timeout=30_000)
+                    pg.wait_for_timeout(300)
+                    ready = time.time()
+                    store.succeed(job_id, tube)
+                    pg.wait_for_selector("path.tube-ring", timeout=30_000)
+                    t = pg.evaluate("TubesApp.state.timings")
+                    firsts.append(
+                        {
+                            "ready_to_first_ring_s": t["firstRingEpochMs"] / 1000 - ready,
+                            "seen_to_first_ring_ms": t["firstRing"] - t["resultSeen"],
+                            "draw_ms": t["drawMs"],
+                        }
+                    )
+                pg.wait_for_selector("body[data-cloud='1']", timeout=30_000)
+                steps = pg.evaluate(STEPS_JS, args.steps) if args.altitudes >= 2 else []
+                browser.close()
+            store.dispose()
+        finally:
+            server.terminate()
+            server.wait(timeout=10)
+    first = [f["ready_to_first_ring_s"] for f in firsts]
+    print(
+        json.dumps(
+            {
+                "benchmark": "web_map",
+                "viewport": args.viewport,
+                "altitudes": args.altitudes,
+                "vertices": args.vertices,
+                "points_per_altitude": args.points,
+                "result_bytes": len(json.dumps(tube)),
+                "first_ring_s": {"median": statistics.median(first), "max": max(first), "runs": firsts},
+                "slider_step_ms": {
+                    "median": statistics.median(steps),
+                    "p95": quantile(steps, 0.95),
+                    "max": max(steps),
+                    "steps": len(steps),
+                }
+                if steps
+                else None,
+            },
+            indent=1,
+        )
+    )
+
+
+if __name__ == "__main__":
+    main()
