@@ -37,7 +37,7 @@ def _coords(positions: Sequence[Sequence[float]], heights: Sequence[float] | flo
         h = heights if isinstance(heights, int | float) else (heights[i] if heights is not None else None)
         if h is None and len(p) > 2:
             h = p[2]
-        out.append(f"{p[0]:.7f},{p[1]:.7f}" + (f",{h:.1f}" if h is not None else ""))
+        out.append(f"{p[0]:.7f},{p[1]:.7f}" + (f",{h:.2f}" if h is not None else ""))
     return " ".join(out)
 
 
