@@ -355,3 +355,47 @@ def test_basemap_comes_from_the_configured_tile_url_only(
     assert tiles and all(re.search(r"/test-tiles/\d+/\d+/\d+\.png$", u) for u in tiles)
     assert record.foreign() == []
     assert "test tiles" in pg.inner_text(".leaflet-control-attribution")
+
+
+def test_slider_uses_the_results_fine_ring_grid_when_it_has_one(
+    page: tuple[Any, PageRecord], live_server: LiveServer
+) -> None:
+    """A fine altitude grid (kind "ring_grid", the tube method's) drives the slider and is not drawn."""
+    from web_synthetic import synthetic_tube
+
+    from app.store import JobStore
+
+    tube = synthetic_tube(altitudes_m=(8000.0, 4000.0, 1000.0))
+    ring_4000 = next(f for f in tube["features"] if f["properties"].get("altitude_m") == 4000.0)
+    # A grid ring at 4,500 m that no blend of the drawn rings gives: the 4,000 m ring moved east.
+    shifted = [[p[0] + 0.01, p[1]] for p in ring_4000["geometry"]["coordinates"][0]]
+    tube["features"].append(
+        {
+            "type": "Feature",
+            "geometry": {"type": "Polygon", "coordinates": [shifted]},
+            "properties": {"kind": "ring_grid", "altitude_m": 4500.0},
+        }
+    )
+    store = JobStore(live_server.store_url)
+    job_id = "web-ring-grid"
+    if store.get_job(job_id) is None:
+        store.create_job(job_id, "tube", {"name": "ce5"})
+        store.claim(job_id, "web-tests", stale_after_s=3600, max_attempts=3)
+        store.succeed(job_id, tube)
+    store.dispose()
+    pg, record = page
+    open_job(pg, live_server, job_id)
+    pg.wait_for_selector("path.tube-slider-ring")
+    assert pg.locator("path.tube-ring").count() == 3, "the grid ring is not drawn"
+    assert pg.locator("#altitude-toggles input").count() == 3
+    got = pg.evaluate(
+        """() => { const s = document.getElementById('altitude-slider'); s.value = '4500';
+                   s.dispatchEvent(new Event('input'));
+                   return [Number(s.value), TubesApp.state.result.slider.getLatLngs()[0].map(l => [l.lng, l.lat])]; }"""
+    )
+    assert got[0] == 4500
+    assert "fine altitude grid" in pg.inner_text("#slider-info")
+    assert len(got[1]) == len(shifted) - 1
+    for (lon, lat), want in zip(got[1], shifted, strict=False):
+        assert lon == pytest.approx(want[0], abs=1e-9) and lat == pytest.approx(want[1], abs=1e-9)
+    assert record.errors == []

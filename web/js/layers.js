@@ -32,6 +32,7 @@ export function roleOf(feature) {
     return { Polygon: "ring", MultiPolygon: "ring", LineString: "track", MultiPoint: "cloud", Point: "landing" }[type] || "other";
   }
   if (kind === "ring") return "ring";
+  if (kind === "ring_grid") return "ring_grid";
   if (HULL_KINDS.indexOf(kind) >= 0) return "hull";
   if (CLOUD_KINDS.indexOf(kind) >= 0) return "cloud";
   if (kind === "nominal") return type === "LineString" || type === "MultiLineString" ? "track" : "point";
@@ -331,7 +332,7 @@ export function showResult(fc, job) {
     else if (role === "mean" && g.type === "Point" && num(p.cep_m) !== null) {
       var ll = [g.coordinates[1], g.coordinates[0]];
       add(res, L.circle(ll, { radius: p.cep_m, color: ACCENTS.cep, weight: 1.5, fill: false, className: "mc-cep" })
-        .bindTooltip("<b>CEP " + fmtAlt(p.cep_m).replace(" m", " m") + "</b> about the Monte Carlo mean at " +
+        .bindTooltip("<b>CEP " + fmtAlt(p.cep_m) + "</b> about the Monte Carlo mean at " +
           (alt !== null ? fmtAlt(alt) : "?") + "<br>half the runs are inside this circle", { sticky: true }), "ellipse", alt);
       add(res, L.circleMarker(ll, { radius: 2.5, color: ACCENTS.cep, fillOpacity: 1, weight: 1, className: "mc-mean" }), "ellipse", alt);
       res.kinds.add("cep");
@@ -350,6 +351,15 @@ export function showResult(fc, job) {
         (alt !== null ? "<br>" + fmtAlt(alt) : "") + (num(p.time_s) !== null ? "<br>" + fmtT(p.time_s) : "")), "observed");
       res.kinds.add("observed");
     }
+  });
+
+  // A fine altitude grid of rings (kind "ring_grid", from the tube method) is for the slider only:
+  // it is blended between its own neighbours, never drawn or listed.
+  res.gridRings = features.filter(function (f) {
+    return roleOf(f) === "ring_grid" && f.geometry.type === "Polygon" && num((f.properties || {}).altitude_m) !== null;
+  }).map(function (f) {
+    var p = f.properties;
+    return { alt: p.altitude_m, coords: openRing(f.geometry.coordinates[0]), t_nominal: num(p.time_nominal_s), grid: true };
   });
 
   // The clouds (thousands of points) are drawn after the first paint, so the rings show at once.

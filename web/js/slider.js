@@ -9,9 +9,25 @@ import { PALETTES } from "./palette.js";
 import { interpolateRing, ringArea, toLatLngs, equivalentRadius } from "./geo.js";
 import { $, fmtAlt, fmtArea, fmtDistance, fmtT, num } from "./util.js";
 
+/**
+ * The rings the slider blends: the result's fine altitude grid when it has one (kind "ring_grid"),
+ * with the drawn rings at their own altitudes where they share its vertex grid; else the drawn rings.
+ */
+function sliderRings(res) {
+  var grid = (res.gridRings || []).slice();
+  var byAlt = new Map();
+  grid.forEach(function (r) { byAlt.set(r.alt, r); });
+  if (grid.length) {
+    res.rings.forEach(function (r) { if (r.coords.length === grid[0].coords.length) byAlt.set(r.alt, r); });
+  } else {
+    res.rings.forEach(function (r) { byAlt.set(r.alt, r); });
+  }
+  return Array.from(byAlt.values()).sort(function (a, b) { return a.alt - b.alt; });
+}
+
 export function setUpSlider(res) {
   var slider = $("altitude-slider"), info = $("slider-info"), toggle = $("toggle-slider");
-  var rings = res.rings.slice().sort(function (a, b) { return a.alt - b.alt; });
+  var rings = sliderRings(res);
   var sameGrid = rings.length >= 2 && rings.every(function (r) { return r.coords.length === rings[0].coords.length; });
   slider.disabled = !sameGrid;
   toggle.disabled = !sameGrid;
@@ -45,9 +61,10 @@ export function setUpSlider(res) {
     layer.setLatLngs(toLatLngs(r.coords));
     var area = ringArea(r.coords);
     $("altitude-value").textContent = fmtAlt(alt);
+    var grid = r.lower.grid || r.upper.grid ? " (the result's fine altitude grid)" : "";
     var between = r.lower === r.upper
-      ? "the computed ring at " + fmtAlt(r.lower.alt)
-      : "interpolated between " + fmtAlt(r.lower.alt) + " and " + fmtAlt(r.upper.alt);
+      ? "the computed ring at " + fmtAlt(r.lower.alt) + grid
+      : "interpolated between " + fmtAlt(r.lower.alt) + " and " + fmtAlt(r.upper.alt) + grid;
     // Crossing time, when the rings carry it: linear in altitude like the ring itself.
     var tn = null;
     if (num(r.lower.t_nominal) !== null && num(r.upper.t_nominal) !== null) {
