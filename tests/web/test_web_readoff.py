@@ -156,20 +156,27 @@ def test_scales_metric_and_nautical_and_north_arrow(
     open_job(pg, live_server, seeded.finished)
     assert pg.locator(".tubes-north svg[aria-label='north arrow']").count() == 1
 
-    def per_px(selector: str, unit_m: dict[str, float]) -> float:
-        text = pg.inner_text(selector)
-        value, unit = re.fullmatch(r"([\d.]+) (km|m|NM)", text).groups()  # type: ignore[union-attr]
-        width = pg.eval_on_selector(selector, "e => e.getBoundingClientRect().width")
-        return float(value) * unit_m[unit] / (width - 2)  # minus the 1 px borders
-
-    metric = per_px(".scale-metric", {"km": 1000.0, "m": 1.0})
-    nautical = per_px(".scale-nautical", {"NM": 1852.0})
-    leaflet = pg.evaluate(
+    # Read both bars and Leaflet's own metres per pixel at once, once the view has settled (a zoom
+    # animation in between would compare two different scales).
+    pg.wait_for_function("!TubesApp.state.map._animatingZoom && !TubesApp.state.map._panAnim?._inProgress")
+    pg.wait_for_timeout(300)
+    got = pg.evaluate(
         """() => { const m = TubesApp.state.map, y = m.getSize().y / 2;
-                   return m.distance(m.containerPointToLatLng([0, y]), m.containerPointToLatLng([100, y])) / 100; }"""
+                   const bar = s => { const e = document.querySelector(s);
+                                      return [e.textContent, e.getBoundingClientRect().width]; };
+                   return [bar('.scale-metric'), bar('.scale-nautical'),
+                           m.distance(m.containerPointToLatLng([0, y]), m.containerPointToLatLng([100, y])) / 100]; }"""
     )
-    assert metric == pytest.approx(leaflet, rel=0.03)
-    assert nautical == pytest.approx(leaflet, rel=0.03)
+    units = {"km": 1000.0, "m": 1.0, "NM": 1852.0}
+
+    def per_px(bar: list[Any]) -> float:
+        value, unit = re.fullmatch(r"([\d.]+) (km|m|NM)", bar[0]).groups()  # type: ignore[union-attr]
+        return float(value) * units[unit] / bar[1]  # border-box: the width is the bar drawn
+
+    metric, nautical, leaflet = per_px(got[0]), per_px(got[1]), got[2]
+    # Widths are whole pixels: a bar of about 100 px is exact to 1 %.
+    assert metric == pytest.approx(leaflet, rel=0.015)
+    assert nautical == pytest.approx(leaflet, rel=0.015)
 
 
 def test_ring_tooltip_gives_area_radius_and_farthest_point(
