@@ -34,6 +34,7 @@ JobStage = StrEnum("JobStage", {name: name for name in STAGE_NAMES})  # type: ig
 class ResultFormat(StrEnum):
     geojson = "geojson"
     kml = "kml"
+    czml = "czml"
     csv = "csv"
 
 
