@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import uuid
 from typing import Any
 
 import httpx
@@ -202,7 +203,7 @@ def test_cancel_from_the_job_list(page: tuple[Any, PageRecord], live_server: Liv
 
     pg, _ = page
     store = JobStore(live_server.store_url)
-    job_id = "web-cancel-" + seeded.running[:8]
+    job_id = str(uuid.uuid4())  # job ids are UUIDs: anything else is a 404
     store.create_job(job_id, "tube", {"name": "ce5"}, budget=20_000)
     store.claim(job_id, "web-tests", stale_after_s=3600, max_attempts=3)
     store.report_progress(job_id, 0.3, "subproblems")

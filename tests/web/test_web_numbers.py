@@ -60,7 +60,7 @@ def test_first_ring_on_screen_within_one_second_of_the_result(
     samples = []
     try:
         for _ in range(3):
-            job_id = "web-first-ring-" + uuid.uuid4().hex[:8]
+            job_id = str(uuid.uuid4())
             store.create_job(job_id, "tube", {"name": "ce5"})
             store.claim(job_id, "web-tests", stale_after_s=3600, max_attempts=3)
             store.report_progress(job_id, 0.9, "assembly")
@@ -109,7 +109,7 @@ def test_slider_step_redraws_in_under_16_ms_on_a_10_altitude_tube(
 
     tube = synthetic_tube(altitudes_m=tuple(float(a) for a in range(10_000, 0, -1000)), n_vertices=360, n_mc=2000)
     store = JobStore(live_server.store_url)
-    job_id = "web-slider-" + uuid.uuid4().hex[:8]
+    job_id = str(uuid.uuid4())
     store.create_job(job_id, "tube", {"name": "ce5"})
     store.claim(job_id, "web-tests", stale_after_s=3600, max_attempts=3)
     assert store.succeed(job_id, tube)

@@ -378,7 +378,7 @@ def test_slider_uses_the_results_fine_ring_grid_when_it_has_one(
         }
     )
     store = JobStore(live_server.store_url)
-    job_id = "web-ring-grid"
+    job_id = str(uuid.uuid4())  # job ids are UUIDs: anything else is a 404
     if store.get_job(job_id) is None:
         store.create_job(job_id, "tube", {"name": "ce5"})
         store.claim(job_id, "web-tests", stale_after_s=3600, max_attempts=3)
