@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from app.engine.descent_model import DescentModel, FloatArray, Progress
 from app.engine.footprint import CONCAVE_RATIO, CloudStats, cloud_stats, json_safe, ring_to_polygon
 from app.engine.sampling import (
     Design,
@@ -30,20 +31,15 @@ from app.engine.sampling import (
     sample_deviations,
     select_parameters,
 )
+from app.spec import DEFAULT_MONTECARLO_N, CaseError
+from app.spec import resolve_altitudes as spec_altitudes
 
-Progress = Callable[[float, str], None]
 LonLat = Callable[[NDArray[np.float64], NDArray[np.float64]], tuple[NDArray[np.float64], NDArray[np.float64]]]
 
-#: Default Monte Carlo size (the issue's default; the paper does not give its count).
-DEFAULT_N = 2000
-#: Altitudes of the paper's section 5 (m above sea level); those above the ground are used.
-PAPER_ALTITUDES_M = (9000.0, 7000.0, 5000.0, 3000.0, 1000.0)
 #: Decimal places of longitude/latitude in GeoJSON: 1e-7 deg is about 1 cm.
 LONLAT_DECIMALS = 7
 
 __all__ = [
-    "DEFAULT_N",
-    "PAPER_ALTITUDES_M",
     "AltitudeCloud",
     "MonteCarloResult",
     "build_geojson",
@@ -52,40 +48,34 @@ __all__ = [
 ]
 
 
-def resolve_altitudes(case: Any, altitudes_m: Sequence[float] | None) -> tuple[float, ...]:
+def resolve_altitudes(
+    case: DescentModel, altitudes_m: Sequence[float] | None, parameters: Sequence[str] | None = None
+) -> tuple[float, ...]:
     """Altitudes to record, highest first, ending with the ground altitude (the landing).
 
     Parameters
     ----------
-    case : app.engine.Case
-        Gives ``ground_altitude_m`` and ``deployment.altitude_m``.
+    case : Case or any descent model
+        Gives ``ground_altitude_m``, ``deployment.altitude_m`` and the uncertainty box.
     altitudes_m : sequence of float or None
-        Altitudes above sea level in metres. None takes the paper's 9, 7, 5, 3 and 1 km that lie
-        strictly between the ground and the nominal deployment altitude.
+        Altitudes above sea level in metres (repeats are dropped). None takes the paper's 9, 7, 5,
+        3 and 1 km that every descent crosses.
+    parameters : sequence of str, optional
+        The parameters varied (default all): a varied deployment altitude lowers the highest usable
+        altitude to the lowest deployment (the rule of ``app.spec.altitudes``).
 
     Raises
     ------
     SamplingError
-        ``altitudes_m[i]`` below the ground or at/above the nominal deployment altitude (never
-        crossed by the nominal descent), or not finite.
+        ``altitudes_m[i]`` outside ``ground <= h < lowest deployment``, or not a number.
     """
+    varied = [p.name for p in case.uncertainty] if parameters is None else list(parameters)
+    given = None if altitudes_m is None else list(dict.fromkeys(altitudes_m))
+    try:
+        picked = spec_altitudes(case, given, varied)
+    except CaseError as exc:
+        raise SamplingError(exc.field, exc.message, exc.problems) from None
     ground = float(case.ground_altitude_m)
-    top = float(case.deployment.altitude_m)
-    if altitudes_m is None:
-        picked = [h for h in PAPER_ALTITUDES_M if ground < h < top]
-    else:
-        picked = []
-        for i, h in enumerate(altitudes_m):
-            try:
-                value = float(h)
-            except (TypeError, ValueError):
-                raise SamplingError(f"altitudes_m[{i}]", f"must be a number, got {h!r}") from None
-            if not math.isfinite(value) or value < ground or value >= top:
-                raise SamplingError(
-                    f"altitudes_m[{i}]",
-                    f"must lie in [ground {ground:g} m, deployment {top:g} m), got {h!r}",
-                )
-            picked.append(value)
     # The ground is the landing and always comes last, so column -1 is the landing point.
     above = sorted({h for h in picked if h > ground}, reverse=True)
     return (*above, ground)
@@ -239,14 +229,11 @@ class MonteCarloResult:
             }
         )
 
-    def to_geojson(self, case: Any) -> dict[str, Any]:
+    def to_geojson(self, case: DescentModel) -> dict[str, Any]:
         """RFC 7946 FeatureCollection in WGS84 [lon, lat]; see :func:`build_geojson`."""
-        from app.engine.geo import enu_to_lonlat
 
-        def to_lonlat(
-            east_m: NDArray[np.float64], north_m: NDArray[np.float64]
-        ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-            lon, lat = enu_to_lonlat(case, east_m, north_m)
+        def to_lonlat(east_m: FloatArray, north_m: FloatArray) -> tuple[FloatArray, FloatArray]:
+            lon, lat = case.enu_to_lonlat(east_m, north_m)
             return np.asarray(lon, dtype=np.float64), np.asarray(lat, dtype=np.float64)
 
         return build_geojson(self, to_lonlat)
@@ -348,8 +335,8 @@ def _chunk_size(n: int) -> int:
 
 
 def run_montecarlo(
-    case: Any,
-    n: int = DEFAULT_N,
+    case: DescentModel,
+    n: int = DEFAULT_MONTECARLO_N,
     altitudes_m: Sequence[float] | None = None,
     seed: SeedLike = 0,
     progress: Progress | None = None,
@@ -358,13 +345,13 @@ def run_montecarlo(
     parameters: Sequence[str] | None = None,
     budget: int | None = None,
     chunk: int | None = None,
-    simulate: Callable[..., Any] | None = None,
 ) -> MonteCarloResult:
     """Monte Carlo target shooting of a case.
 
     Parameters
     ----------
-    case : app.engine.Case
+    case : Case or any descent model
+        Simulated through its ``simulate_batch``.
     n : int
         Number of sampled runs (default 2,000); the nominal run is added.
     altitudes_m : sequence of float, optional
@@ -382,8 +369,6 @@ def run_montecarlo(
         Maximum sampled runs; ``n`` above it raises.
     chunk : int, optional
         Rows per ``simulate_batch`` call (default about n / 20, at least 256).
-    simulate : callable, optional
-        Stand-in for ``app.engine.simulate_batch(case, U, altitudes_m)`` (tests).
 
     Raises
     ------
@@ -394,18 +379,14 @@ def run_montecarlo(
     n = check_count(n, "n", minimum=1, budget=budget)
     specs = as_specs(case.uncertainty)
     cols = select_parameters(specs, parameters)
-    alts = resolve_altitudes(case, altitudes_m)
-    if simulate is None:
-        import app.engine as engine
-
-        simulate = engine.simulate_batch
+    alts = resolve_altitudes(case, altitudes_m, [specs[c].name for c in cols])
     U = sample_deviations(case.uncertainty, n, seed, design, parameters)
     # The nominal rides along as row 0 of the first batch: one call fewer, same engine path.
     U_all = np.vstack([np.zeros((1, len(specs))), U])
     step = chunk if chunk is not None else _chunk_size(n)
     E, N, T, F = [], [], [], []
     for start in range(0, len(U_all), step):
-        res = simulate(case, U_all[start : start + step], list(alts))
+        res = case.simulate_batch(U_all[start : start + step], list(alts))
         E.append(np.asarray(res.east_m, dtype=np.float64))
         N.append(np.asarray(res.north_m, dtype=np.float64))
         T.append(np.asarray(res.time_s, dtype=np.float64))

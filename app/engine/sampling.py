@@ -16,13 +16,14 @@ import math
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal, Protocol
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy import stats
 from scipy.stats import qmc
 
+from app.engine.descent_model import ParameterLike
 from app.engine.errors import CaseError
 
 Design = Literal["random", "sobol"]
@@ -48,22 +49,6 @@ __all__ = [
 
 class SamplingError(CaseError):
     """Bad sampling input; ``field`` names the offending spec field (the service answers 422)."""
-
-
-class ParameterLike(Protocol):
-    """What sampling needs from an uncertain parameter (``app.engine.case.UncertainParameter``)."""
-
-    @property
-    def name(self) -> str: ...
-
-    @property
-    def half_width(self) -> float: ...
-
-    @property
-    def distribution(self) -> str: ...
-
-    @property
-    def sigma(self) -> float: ...
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 from SALib.analyze import sobol as sobol_analyze
 from SALib.sample import sobol as sobol_sample
 
+from app.engine.descent_model import DescentModel, Progress
 from app.engine.footprint import json_safe
 from app.engine.montecarlo import resolve_altitudes
 from app.engine.sampling import (
@@ -41,7 +42,6 @@ from app.engine.sampling import (
     unit_to_deviation,
 )
 
-Progress = Callable[[float, str], None]
 VectorModel = Callable[[NDArray[np.float64]], NDArray[np.float64]]
 
 #: Default screening, per output: keep a parameter whose total index is >= 0.01 (its total effect
@@ -380,7 +380,7 @@ def output_name(kind: str, altitude_m: float) -> str:
 
 
 def run_sobol(
-    case: Any,
+    case: DescentModel,
     n: int,
     altitudes_m: Sequence[float] | None = None,
     seed: int = 0,
@@ -391,15 +391,15 @@ def run_sobol(
     threshold: float = ST_THRESHOLD,
     cumulative_share: float = CUMULATIVE_SHARE,
     chunk: int | None = None,
-    simulate: Callable[..., Any] | None = None,
     second_order: bool = False,
 ) -> SobolResult:
     """Sobol' indices of the case's landing distance and east/north displacements (paper section 3).
 
     Parameters
     ----------
-    case : app.engine.Case
-        The case; ``case.uncertainty`` gives the parameters and their distributions.
+    case : Case or any descent model
+        ``case.uncertainty`` gives the parameters and their distributions; simulated through its
+        ``simulate_batch``.
     n : int
         Base sample count N, a power of two; N (k + 2) + 1 simulations are run.
     altitudes_m : sequence of float, optional
@@ -416,8 +416,6 @@ def run_sobol(
         Screening rule, see :func:`screen`.
     chunk : int, optional
         Rows per ``simulate_batch`` call (default about N (k + 2) / 20, at least 256).
-    simulate : callable, optional
-        Stand-in for ``app.engine.simulate_batch`` (tests).
     second_order : bool
         Also estimate S2 (2N (k + 1) + 1 simulations instead of N (k + 2) + 1).
 
@@ -433,13 +431,8 @@ def run_sobol(
     k_all, k = len(all_specs), len(specs)
     per_base = 2 * k + 2 if second_order else k + 2
     n = check_power_of_two(n, "n", budget, per_base)
-    alts = resolve_altitudes(case, altitudes_m)
-    if simulate is None:
-        import app.engine as engine
-
-        simulate = engine.simulate_batch
-
-    nominal = simulate(case, np.zeros((1, k_all)), list(alts))
+    alts = resolve_altitudes(case, altitudes_m, [s.name for s in specs])
+    nominal = case.simulate_batch(np.zeros((1, k_all)), list(alts))
     if bool(np.asarray(nominal.failed)[0]):
         raise SamplingError("case", "the nominal simulation (u = 0) failed")
     nom_e = np.asarray(nominal.east_m, dtype=np.float64)[0]
@@ -450,7 +443,7 @@ def run_sobol(
         nonlocal n_failed
         U = np.zeros((len(X), k_all))
         U[:, cols] = X
-        res = simulate(case, U, list(alts))
+        res = case.simulate_batch(U, list(alts))
         failed = np.asarray(res.failed, dtype=bool)
         n_failed += int(failed.sum())
         de = np.asarray(res.east_m, dtype=np.float64) - nom_e

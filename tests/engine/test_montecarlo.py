@@ -26,20 +26,29 @@ class Batch:
     failed: np.ndarray
 
 
-def fake_case() -> SimpleNamespace:
+def fake_case(engine: Any = None) -> SimpleNamespace:
+    """A stand-in descent model simulated by ``engine`` (a FakeEngine by default).
+
+    Its third parameter moves the release height without being the case's deployment altitude (the
+    altitude rule does not know it), so that some runs really do not cross a requested altitude.
+    """
+
     def p(name: str, hw: float, dist: str = "gaussian") -> SimpleNamespace:
         return SimpleNamespace(name=name, half_width=hw, distribution=dist, sigma=hw / 3.0)
 
-    return SimpleNamespace(
+    engine = FakeEngine() if engine is None else engine
+    model = SimpleNamespace(
         uncertainty=(
             p("wind_direction_deg", 15.0),
             p("density_pct", 30.0),
-            p("deployment_altitude_m", 500.0),
+            p("release_height_m", 500.0),
             p("east_offset_m", 300.0, "uniform"),
         ),
         ground_altitude_m=1000.0,
         deployment=SimpleNamespace(altitude_m=9500.0),
     )
+    model.simulate_batch = lambda U, altitudes_m: engine(model, U, altitudes_m)
+    return model
 
 
 class FakeEngine:
@@ -68,7 +77,7 @@ class FakeEngine:
 
 def test_failed_and_not_crossed_rows_are_excluded_and_counted() -> None:
     engine = FakeEngine()
-    res = run_montecarlo(fake_case(), 3000, [9300.0, 5000.0], seed=1, simulate=engine)
+    res = run_montecarlo(fake_case(engine), 3000, [9300.0, 5000.0], seed=1)
     assert res.altitudes_m == (9300.0, 5000.0, 1000.0)
     assert sum(engine.calls) == 3001  # the nominal rides along, one batch call per chunk
     expect_failed = res.u[:, 1] > 20.0
@@ -85,7 +94,7 @@ def test_failed_and_not_crossed_rows_are_excluded_and_counted() -> None:
 
 
 def test_nominal_and_cloud_geometry() -> None:
-    res = run_montecarlo(fake_case(), 2000, None, seed=2, simulate=FakeEngine())
+    res = run_montecarlo(fake_case(FakeEngine()), 2000, None, seed=2)
     assert res.altitudes_m == (9000.0, 7000.0, 5000.0, 3000.0, 1000.0)
     ang = math.radians(200.0)
     assert res.landing.nominal_east_m == pytest.approx(4000.0 * math.sin(ang))
@@ -106,9 +115,9 @@ def test_nominal_and_cloud_geometry() -> None:
 
 
 def test_same_seed_same_result() -> None:
-    a = run_montecarlo(fake_case(), 700, [5000.0], seed=9, simulate=FakeEngine())
-    b = run_montecarlo(fake_case(), 700, [5000.0], seed=9, simulate=FakeEngine(), chunk=100)
-    c = run_montecarlo(fake_case(), 700, [5000.0], seed=10, simulate=FakeEngine())
+    a = run_montecarlo(fake_case(FakeEngine()), 700, [5000.0], seed=9)
+    b = run_montecarlo(fake_case(FakeEngine()), 700, [5000.0], seed=9, chunk=100)
+    c = run_montecarlo(fake_case(FakeEngine()), 700, [5000.0], seed=10)
     np.testing.assert_array_equal(a.u, b.u)
     np.testing.assert_array_equal(a.east_m, b.east_m)
     assert a.to_json() == b.to_json()
@@ -118,7 +127,7 @@ def test_same_seed_same_result() -> None:
 def test_progress_is_monotone_and_ends_at_one() -> None:
     seen: list[tuple[float, str]] = []
     run_montecarlo(
-        fake_case(), 2000, [5000.0], seed=0, simulate=FakeEngine(), progress=lambda f, s: seen.append((f, s))
+        fake_case(FakeEngine()), 2000, [5000.0], seed=0, progress=lambda f, s: seen.append((f, s))
     )
     fracs = [f for f, _ in seen]
     assert fracs == sorted(fracs) and fracs[-1] == 1.0 and len(fracs) >= 5
@@ -127,11 +136,10 @@ def test_progress_is_monotone_and_ends_at_one() -> None:
 
 def test_subset_of_parameters_and_sobol_design() -> None:
     res = run_montecarlo(
-        fake_case(),
+        fake_case(FakeEngine()),
         512,
         [5000.0],
         seed=0,
-        simulate=FakeEngine(),
         parameters=["wind_direction_deg"],
         design="sobol",
     )
@@ -150,7 +158,7 @@ def fake_lonlat(east_m: np.ndarray, north_m: np.ndarray) -> tuple[np.ndarray, np
 
 
 def test_geojson_is_rfc7946() -> None:
-    res = run_montecarlo(fake_case(), 1000, [5000.0], seed=3, simulate=FakeEngine())
+    res = run_montecarlo(fake_case(FakeEngine()), 1000, [5000.0], seed=3)
     doc = json.loads(json.dumps(build_geojson(res, fake_lonlat)))  # must be plain JSON
     assert doc["type"] == "FeatureCollection"
     kinds: dict[float, list[str]] = {}
@@ -179,7 +187,7 @@ def test_geojson_is_rfc7946() -> None:
 
 
 def test_to_json_reports_counts_and_stats() -> None:
-    res = run_montecarlo(fake_case(), 1500, [5000.0], seed=4, simulate=FakeEngine())
+    res = run_montecarlo(fake_case(FakeEngine()), 1500, [5000.0], seed=4)
     doc = json.loads(json.dumps(res.to_json()))
     assert doc["n"] == 1500 and doc["n_failed"] == res.n_failed and len(doc["failed_u"]) == res.n_failed
     land = doc["altitudes"][-1]
@@ -191,7 +199,8 @@ def test_to_json_reports_counts_and_stats() -> None:
 
 
 def test_bad_input_names_fields() -> None:
-    case, eng = fake_case(), FakeEngine()
+    eng = FakeEngine()
+    case = fake_case(eng)
     cases = [
         (dict(n=0), "n"),
         (dict(n=5000, budget=4000), "n"),
@@ -201,12 +210,12 @@ def test_bad_input_names_fields() -> None:
     ]
     for kwargs, field in cases:
         with pytest.raises(SamplingError) as err:
-            run_montecarlo(case, simulate=eng, **kwargs)  # type: ignore[arg-type]
+            run_montecarlo(case, **kwargs)  # type: ignore[arg-type]
         assert err.value.field == field, kwargs
-    bad = fake_case()
+    bad = fake_case(eng)
     bad.uncertainty[1].half_width = -3.0
     with pytest.raises(SamplingError) as err:
-        run_montecarlo(bad, 10, simulate=eng)
+        run_montecarlo(bad, 10)
     assert err.value.field == "uncertainty[1].half_width"
     assert eng.calls == []  # nothing simulated for a bad spec
 
@@ -276,7 +285,7 @@ def test_an_empty_cloud_still_gives_strict_json() -> None:
         out.north_m[perturbed, 0] = np.nan
         return out
 
-    res = run_montecarlo(fake_case(), 50, [9000.0], seed=0, simulate=never_crosses_top)
+    res = run_montecarlo(fake_case(never_crosses_top), 50, [9000.0], seed=0)
     assert res.cloud(9000.0).stats.n_points == 0
     assert res.cloud(9000.0).n_not_crossed == 50 - res.n_failed
     json.dumps(res.to_json(), allow_nan=False)

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import shapely
 
-from app.engine.case import UncertainParameter
+from app.engine import MapParameter as UncertainParameter
 from app.engine.errors import CaseError
 from app.engine.reach import (
     LinearMap,

@@ -177,11 +177,13 @@ def fake_case() -> SimpleNamespace:
     def p(name: str, hw: float) -> SimpleNamespace:
         return SimpleNamespace(name=name, half_width=hw, distribution="gaussian", sigma=hw / 3.0)
 
-    return SimpleNamespace(
+    model = SimpleNamespace(
         uncertainty=(p("wind_direction_deg", 15.0), p("density_pct", 30.0), p("mass_kg", 6.5)),
         ground_altitude_m=1000.0,
         deployment=SimpleNamespace(altitude_m=10000.0),
     )
+    model.simulate_batch = lambda U, altitudes_m: fake_simulate(model, U, altitudes_m)
+    return model
 
 
 def fake_simulate(case: SimpleNamespace, U: np.ndarray, altitudes_m: list[float]) -> Batch:
@@ -197,7 +199,7 @@ def fake_simulate(case: SimpleNamespace, U: np.ndarray, altitudes_m: list[float]
 
 
 def test_run_sobol_on_a_fake_engine() -> None:
-    res = run_sobol(fake_case(), 256, altitudes_m=[5000.0], seed=0, simulate=fake_simulate)
+    res = run_sobol(fake_case(), 256, altitudes_m=[5000.0], seed=0)
     assert res.altitudes_m == (5000.0, 1000.0)
     assert set(res.indices) == {LANDING_OUTPUT, "east_m@5000", "north_m@5000", "east_m@1000", "north_m@1000"}
     land = res.indices[LANDING_OUTPUT]
@@ -219,16 +221,16 @@ def test_run_sobol_on_a_fake_engine() -> None:
 def test_run_sobol_bad_input_names_fields() -> None:
     case = fake_case()
     with pytest.raises(SamplingError) as err:
-        run_sobol(case, 100, simulate=fake_simulate)
+        run_sobol(case, 100)
     assert err.value.field == "n"
     with pytest.raises(SamplingError) as err:
-        run_sobol(case, 64, budget=64, simulate=fake_simulate)
+        run_sobol(case, 64, budget=64)
     assert err.value.field == "n"
     with pytest.raises(SamplingError) as err:
-        run_sobol(case, 64, parameters=["density_pct", "gremlins"], simulate=fake_simulate)
+        run_sobol(case, 64, parameters=["density_pct", "gremlins"])
     assert err.value.field == "parameters[1]"
     with pytest.raises(SamplingError) as err:
-        run_sobol(case, 64, altitudes_m=[12000.0], simulate=fake_simulate)
+        run_sobol(case, 64, altitudes_m=[12000.0])
     assert err.value.field == "altitudes_m[0]"
 
 

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from app.engine.reach.model import FloatArray, Progress, _nominal_track, _to_lonlat
+from app.engine.reach.model import DescentModel, FloatArray, Progress, _nominal_track, _to_lonlat
 from app.engine.reach.settings import TubeSettings
 from app.engine.reach.subproblem import SubproblemResult
 from app.engine.tube import Ring, Tube, hull_area_m2, inside_share, ring_from_points
@@ -152,7 +152,7 @@ class TubeResult:
                 return m
         raise KeyError(altitude_m)
 
-    def rings_csv(self, case: Any) -> str:
+    def rings_csv(self, case: DescentModel) -> str:
         """``rings.csv``: one row per ring vertex (altitude, angle, east, north, lon, lat, radius)."""
         lines = ["altitude_m,angle_deg,east_m,north_m,lon_deg,lat_deg,radius_m"]
         for ring in sorted(self.tube.rings, key=lambda r: -r.altitude_m):
@@ -164,7 +164,7 @@ class TubeResult:
                 )
         return "\n".join(lines) + "\n"
 
-    def to_geojson(self, case: Any) -> dict[str, Any]:
+    def to_geojson(self, case: DescentModel) -> dict[str, Any]:
         """RFC 7946 FeatureCollection: rings (Polygon), nominal (LineString), Monte Carlo (MultiPoint), landing.
 
         Rings are counter-clockwise, closed, [lon, lat], all with ``n_angles + 1`` positions on the
@@ -217,7 +217,7 @@ class TubeResult:
 
 
 def _montecarlo(
-    case: Any, settings: TubeSettings, progress: Progress | None
+    case: DescentModel, settings: TubeSettings, progress: Progress | None
 ) -> tuple[list[FloatArray], list[FloatArray], int]:
     """Monte Carlo crossings per job altitude (independent seed), and the simulations it used."""
     if settings.mc_n <= 0:
@@ -225,16 +225,14 @@ def _montecarlo(
         return empty, list(empty), 0
     from app.engine.montecarlo import run_montecarlo
 
-    own = getattr(case, "simulate_batch", None)
-    simulate = (lambda c, U, a: own(U, a)) if callable(own) else None
-    mc = run_montecarlo(case, settings.mc_n, list(settings.altitudes_m), settings.mc_seed, progress, simulate=simulate)
+    mc = run_montecarlo(case, settings.mc_n, list(settings.altitudes_m), settings.mc_seed, progress)
     east = [np.asarray(mc.cloud(h).east_m) for h in settings.altitudes_m]
     north = [np.asarray(mc.cloud(h).north_m) for h in settings.altitudes_m]
     return east, north, mc.n + 1
 
 
 def assemble_tube(
-    case: Any, settings: TubeSettings, results: Sequence[SubproblemResult], progress: Progress | None = None
+    case: DescentModel, settings: TubeSettings, results: Sequence[SubproblemResult], progress: Progress | None = None
 ) -> TubeResult:
     """Rings from the union of every subproblem's boundary candidates, and the Monte Carlo comparison.
 

@@ -13,7 +13,7 @@ from dataclasses import replace
 from typing import Any
 
 from app.engine.reach.assembly import TubeResult, assemble_tube
-from app.engine.reach.model import Progress
+from app.engine.reach.model import DescentModel, Progress
 from app.engine.reach.moead import solve_subproblems
 from app.engine.reach.settings import TubeSettings
 from app.engine.reach.subproblem import Subproblem, SubproblemResult, plan_tube
@@ -33,7 +33,7 @@ def _worker_init(progress_queue: Any) -> None:
         pass
 
 
-def _solve_group(case: Any, subs: list[Subproblem], group: int) -> list[SubproblemResult]:
+def _solve_group(case: DescentModel, subs: list[Subproblem], group: int) -> list[SubproblemResult]:
     def report(fraction: float, stage: str) -> None:
         if _PROGRESS_QUEUE is not None:
             _PROGRESS_QUEUE.put((group, fraction))
@@ -47,7 +47,7 @@ def _groups(subs: Sequence[Subproblem], n: int) -> list[list[Subproblem]]:
 
 
 def solve_local(
-    case: Any, subproblems: Sequence[Subproblem], progress: Progress | None = None, workers: int | None = None
+    case: DescentModel, subproblems: Sequence[Subproblem], progress: Progress | None = None, workers: int | None = None
 ) -> list[SubproblemResult]:
     """Solve subproblems on this machine: one lock-step group per process (spawn context).
 
@@ -97,7 +97,7 @@ def solve_local(
 
 
 def compute_tube(
-    case: Any, settings: TubeSettings, progress: Progress | None = None, workers: int | None = None
+    case: DescentModel, settings: TubeSettings, progress: Progress | None = None, workers: int | None = None
 ) -> TubeResult:
     """Plan, solve (one process per core) and assemble a tube locally.
 

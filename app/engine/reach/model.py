@@ -1,34 +1,28 @@
-"""Model access: a Case through the engine, or a stand-in map with its own methods.
+"""Model access for the tube: calls of the descent-model protocol with their results as arrays.
 
-The model is either an :class:`app.engine.Case` (simulated by ``app.engine.simulate_batch``) or any
-object with its own ``simulate_batch(U, altitudes_m)``, ``nominal_track()`` and
-``enu_to_lonlat(east_m, north_m)`` methods (:class:`app.engine.reach.linear.LinearMap`). Also the
-array and progress-callback types the other modules share.
+The model is anything that satisfies :class:`app.engine.descent_model.DescentModel`: an
+:class:`app.engine.Case` (the 9-DOF engine) or a stand-in map with a known image
+(:class:`app.engine.reach.linear.LinearMap`). Also the array and progress-callback types the other
+modules share.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from typing import Any
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
-Progress = Callable[[float, str], None]
+from app.engine.descent_model import DescentModel, FloatArray, Progress
+
+__all__ = ["DescentModel", "FloatArray", "Progress"]
 
 
 def _simulate(
-    case: Any, U: FloatArray, altitudes_m: Sequence[float]
+    case: DescentModel, U: FloatArray, altitudes_m: Sequence[float]
 ) -> tuple[FloatArray, FloatArray, NDArray[np.bool_]]:
     """Crossings (east, north) of shape (N, A) in metres and failed (N,) for deviation rows U."""
-    own = getattr(case, "simulate_batch", None)
-    if callable(own):
-        res = own(U, list(altitudes_m))
-    else:
-        import app.engine as engine
-
-        res = engine.simulate_batch(case, U, list(altitudes_m))
+    res = case.simulate_batch(U, list(altitudes_m))
     east = np.asarray(res.east_m, dtype=np.float64).reshape(len(U), len(altitudes_m))
     north = np.asarray(res.north_m, dtype=np.float64).reshape(len(U), len(altitudes_m))
     failed = np.asarray(res.failed, dtype=bool).reshape(len(U))
@@ -38,25 +32,12 @@ def _simulate(
     return east, north, failed
 
 
-def _nominal_track(case: Any) -> tuple[FloatArray, FloatArray, FloatArray]:
+def _nominal_track(case: DescentModel) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Nominal trajectory (u = 0): east, north, altitude arrays in metres."""
-    own = getattr(case, "nominal_track", None)
-    if callable(own):
-        e, n, h = own()
-    else:
-        import app.engine as engine
-
-        traj = engine.simulate(case)
-        e, n, h = traj.east_m, traj.north_m, traj.altitude_m
+    e, n, h = case.nominal_track()
     return (np.asarray(e, dtype=np.float64), np.asarray(n, dtype=np.float64), np.asarray(h, dtype=np.float64))
 
 
-def _to_lonlat(case: Any, east_m: FloatArray, north_m: FloatArray) -> tuple[FloatArray, FloatArray]:
-    own = getattr(case, "enu_to_lonlat", None)
-    if callable(own):
-        lon, lat = own(east_m, north_m)
-    else:
-        from app.engine.geo import enu_to_lonlat
-
-        lon, lat = enu_to_lonlat(case, east_m, north_m)
+def _to_lonlat(case: DescentModel, east_m: FloatArray, north_m: FloatArray) -> tuple[FloatArray, FloatArray]:
+    lon, lat = case.enu_to_lonlat(east_m, north_m)
     return np.asarray(lon, dtype=np.float64), np.asarray(lat, dtype=np.float64)

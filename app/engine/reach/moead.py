@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from app.engine.reach.model import FloatArray, Progress, _simulate
+from app.engine.reach.model import DescentModel, FloatArray, Progress, _simulate
 from app.engine.reach.subproblem import Subproblem, SubproblemResult
 from app.engine.tube import boundary_candidates, frame_objectives
 
@@ -17,7 +17,7 @@ from app.engine.tube import boundary_candidates, frame_objectives
 class _Archive:
     """Every parameter vector simulated in this process, with its crossings at every job altitude."""
 
-    def __init__(self, case: Any, altitudes_m: Sequence[float], n_parameters: int) -> None:
+    def __init__(self, case: DescentModel, altitudes_m: Sequence[float], n_parameters: int) -> None:
         self.case = case
         self.altitudes_m = tuple(altitudes_m)
         self.n_parameters = n_parameters
@@ -242,7 +242,7 @@ class _Run:
 
 
 def solve_subproblems(
-    case: Any, subproblems: Sequence[Subproblem], progress: Progress | None = None
+    case: DescentModel, subproblems: Sequence[Subproblem], progress: Progress | None = None
 ) -> list[SubproblemResult]:
     """Solve several subproblems in lock step, sharing one simulation cache.
 
@@ -286,6 +286,6 @@ def solve_subproblems(
     return [run.result() for run in runs]
 
 
-def solve_subproblem(case: Any, sub: Subproblem, progress: Progress | None = None) -> SubproblemResult:
+def solve_subproblem(case: DescentModel, sub: Subproblem, progress: Progress | None = None) -> SubproblemResult:
     """Solve one subproblem with MOEA/D (see :func:`solve_subproblems` to batch several)."""
     return solve_subproblems(case, [sub], progress)[0]

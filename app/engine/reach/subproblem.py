@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from app.engine.errors import CaseError
-from app.engine.reach.model import FloatArray, _simulate
+from app.engine.reach.model import DescentModel, FloatArray, _simulate
 from app.engine.reach.settings import (
     N_NEIGHBORS,
     PM_ETA,
@@ -199,7 +199,7 @@ class SubproblemResult:
         )
 
 
-def plan_tube(case: Any, settings: TubeSettings) -> list[Subproblem]:
+def plan_tube(case: DescentModel, settings: TubeSettings) -> list[Subproblem]:
     """The nominal point at every altitude and the 8 subproblems per altitude.
 
     Simulates the nominal descent (u = 0) and the seed design of ``settings.initial`` (none for the

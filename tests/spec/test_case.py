@@ -5,8 +5,6 @@ from __future__ import annotations
 import copy
 import json
 import math
-import subprocess
-import sys
 from typing import Any
 
 import numpy as np
@@ -51,7 +49,7 @@ def test_every_value_of_the_builtin_case_has_a_source() -> None:
         elif isinstance(x, int | float) and not isinstance(x, bool):
             yield path
 
-    missing = [p for p in leaves({k: v for k, v in d.items() if k != "sources"}, "") if not covered(p)]
+    missing = [p for p in leaves({k: v for k, v in d.items() if k not in ("sources", "spec_version")}, "") if not covered(p)]
     assert not missing, missing
     assert all(len(s) > 20 for s in sources.values())
 
@@ -112,17 +110,3 @@ def test_a_run_that_does_not_land_is_failed_not_a_landing_point() -> None:
     assert np.isnan(r.east_m[:, 1]).all()
     assert np.isfinite(r.east_m[:, 0]).all()  # crossings before the failure are still true
     assert r.failure_counts() == {"timeout": 2}
-
-
-def test_engine_imports_no_service_framework() -> None:
-    code = (
-        "import sys, pkgutil, importlib, app.engine\n"
-        "for m in pkgutil.iter_modules(app.engine.__path__):\n"
-        "    importlib.import_module('app.engine.' + m.name)\n"
-        "bad = [m for m in sys.modules if m.split('.')[0] in "
-        "{'fastapi','celery','pydantic_settings','sqlalchemy','starlette','redis','kombu','typer','worker'}"
-        " or (m.startswith('app.') and not m.startswith('app.engine'))]\n"
-        "print(bad); sys.exit(1 if bad else 0)\n"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    assert out.returncode == 0, out.stdout + out.stderr

@@ -1,0 +1,225 @@
+"""Job kinds, the ``job`` object of a spec, the request body, and each kind's resolved settings.
+
+A spec is a Case plus an optional ``job`` object (:class:`JobSettings`): one object for every kind,
+so that one spec file runs with every command; each field says which kinds read it. Resolving a
+request (``app.preflight``) turns it into one kind's settings (:class:`SimulateSettings`,
+:class:`MonteCarloSettings`, :class:`SensitivitySettings`, or the tube's
+``app.engine.reach.TubeSettings``) with every default filled in from the constants below, defined
+here once.
+"""
+
+from __future__ import annotations
+
+from enum import StrEnum
+from typing import Annotated, Any, Literal, Self
+
+from pydantic import Field, Strict, model_validator
+
+from app.spec.base import ResolvedModel, SpecModel, described, raise_problems
+from app.spec.case import Case
+from app.spec.errors import Problem
+from app.spec.limits import LIMITS
+from app.spec.parameters import PARAMETER_NAMES
+
+#: Seed of every job that names none.
+DEFAULT_SEED = 0
+#: Monte Carlo runs of a montecarlo job, and of a tube's Monte Carlo check (the paper gives no count).
+DEFAULT_MONTECARLO_N = 2000
+#: Sobol' base count N of a sensitivity job (N (k + 2) + 1 simulations; docs/sensitivity.md uses 1024).
+DEFAULT_SOBOL_N = 1024
+#: MOEA/D population and generations of the paper (section 5.1).
+PAPER_POPULATION = 200
+PAPER_GENERATIONS = 100
+
+MontecarloDesign = Literal["random", "sobol"]
+InitialPopulation = Literal["random", "corners", "edges"]
+JobAltitude = Annotated[float, Strict(), LIMITS["job.altitudes_m[]"]]
+ParameterName = Annotated[str, Strict(), Field(max_length=64, json_schema_extra={"enum": list(PARAMETER_NAMES)})]
+
+
+class JobKind(StrEnum):
+    """What a job computes."""
+
+    simulate = "simulate"
+    montecarlo = "montecarlo"
+    sensitivity = "sensitivity"
+    tube = "tube"
+
+
+class SobolSelection(SpecModel):
+    """A Sobol' result (sobol.json) whose screened ``selected`` list the tube optimises.
+
+    The rest of the document (indices, confidence intervals, ...) is carried but not read.
+    """
+
+    model_config = SpecModel.model_config | {"extra": "ignore"}
+
+    selected: Annotated[tuple[ParameterName, ...], Strict(False)] = described(
+        "Parameters kept by the Sobol' screening.", min_length=1, max_length=len(PARAMETER_NAMES)
+    )
+
+
+class JobSettings(SpecModel):
+    """The optional ``job`` object of a spec; every field is optional (the service fills defaults)."""
+
+    seed: Annotated[int, LIMITS["job.seed"]] = described(
+        f"Random seed (all kinds; default {DEFAULT_SEED}): same spec + same seed = same result.", default=None
+    )
+    altitudes_m: Annotated[tuple[JobAltitude, ...], Strict(False)] | None = described(
+        "Altitudes to report, m above sea level (montecarlo, sensitivity, tube; simulate prints crossings). "
+        "Each must satisfy ground <= h < lowest deployment; default: the paper's 9, 7, 5, 3, 1 km within that.",
+        default=None,
+        min_length=1,
+        max_length=50,
+    )
+    n: Annotated[int, LIMITS["job.n"]] | None = described(
+        f"montecarlo: runs, >= 1 (default {DEFAULT_MONTECARLO_N}); sensitivity: Sobol' base count, a power of "
+        f"two (default {DEFAULT_SOBOL_N}); tube: runs of the Monte Carlo check, 0 = none "
+        f"(default {DEFAULT_MONTECARLO_N}).",
+        default=None,
+    )
+    budget: Annotated[int, LIMITS["job.budget"]] | None = described(
+        "Most simulations this job may run (all kinds); a tube reduces its run to fit.", default=None
+    )
+    population: Annotated[int, LIMITS["job.population"]] | None = described(
+        f"tube: MOEA/D population per subproblem (default {PAPER_POPULATION}, the paper's).", default=None
+    )
+    generations: Annotated[int, LIMITS["job.generations"]] | None = described(
+        f"tube: MOEA/D generations per subproblem (default {PAPER_GENERATIONS}, the paper's).", default=None
+    )
+    parameters: Annotated[tuple[ParameterName, ...], Strict(False)] | None = described(
+        "Uncertain parameters to vary, names from the case's uncertainty list (montecarlo, sensitivity: "
+        "default all; tube: default the paper's six that the case has).",
+        default=None,
+        min_length=1,
+        max_length=len(PARAMETER_NAMES),
+    )
+    initial: InitialPopulation | None = described(
+        "tube: initial populations, uniform in the box (random, the paper's) or seeded with the box's corners "
+        "(and edge midpoints); default random, seeded when the budget reduces the run.",
+        default=None,
+    )
+    mc_seed: Annotated[int, LIMITS["job.mc_seed"]] | None = described(
+        "tube: seed of the Monte Carlo check (default derived from seed).", default=None
+    )
+    n_angles: Annotated[int, LIMITS["job.n_angles"]] | None = described(
+        "tube: vertices of the rings' common angular grid (default 360).", default=None
+    )
+    sensitivity: SobolSelection | None = described(
+        "tube: a sensitivity result whose `selected` parameters are optimised (when `parameters` is not given).",
+        default=None,
+    )
+    design: MontecarloDesign = described(
+        "montecarlo: pseudo-random or scrambled Sobol' sample points.", default="random"
+    )
+    second_order: bool = described("sensitivity: also estimate S2 (2N (k + 1) + 1 runs).", default=False)
+
+    @model_validator(mode="after")
+    def _no_repeats(self) -> Self:
+        problems = []
+        for key in ("altitudes_m", "parameters"):
+            values = getattr(self, key) or ()
+            problems += [
+                Problem((key, j), f"{v!r} appears twice: each may be named once")
+                for j, v in enumerate(values)
+                if v in values[:j]
+            ]
+        raise_problems("JobSettings", problems)
+        return self
+
+
+class Spec(Case):
+    """A Case plus the optional job settings: the ``spec`` of a request, and a spec file of the CLI."""
+
+    job: JobSettings | None = described("Job settings (see each field for the kinds that read it).", default=None)
+
+    @model_validator(mode="after")
+    def _job_names_case_parameters(self) -> Self:
+        if self.job is None:
+            return self
+        known = self.parameter_names
+        raise_problems(
+            "Spec",
+            [
+                Problem(("job", "parameters", j), f"{name!r} is not in this case's uncertainty list {list(known)}")
+                for j, name in enumerate(self.job.parameters or ())
+                if name not in known
+            ],
+        )
+        return self
+
+    def case(self) -> Case:
+        """The Case alone (no second validation: every value was checked when this Spec was built)."""
+        values = {name: getattr(self, name) for name in Case.model_fields}
+        return Case.model_construct(_fields_set=self.model_fields_set - {"job"}, **values)
+
+    def settings(self) -> JobSettings:
+        """The job settings (an empty object when the spec has none)."""
+        return self.job if self.job is not None else JobSettings()
+
+
+class JobCreate(SpecModel):
+    """A job to run: its kind and the spec (a Case, optionally with job settings under `job`)."""
+
+    # strict=False here only: strict mode would want a JobKind instance, but JSON carries a string.
+    kind: JobKind = Field(strict=False, description="simulate | montecarlo | sensitivity | tube")
+    spec: Spec = described("The case and its optional job settings.")
+
+
+# -- resolved settings of each kind (built by app.preflight, stored with the job) ------------------
+class SimulateSettings(ResolvedModel):
+    """A nominal descent."""
+
+    kind: Literal["simulate"] = "simulate"
+    altitudes_m: tuple[float, ...] = described("Altitudes whose crossings are reported, highest first, m.")
+
+
+class MonteCarloSettings(ResolvedModel):
+    """Monte Carlo target shooting."""
+
+    kind: Literal["montecarlo"] = "montecarlo"
+    n: Annotated[int, LIMITS["job.n@montecarlo"]] = described("Sampled runs (the nominal run is added).")
+    seed: int = described("Random seed.")
+    altitudes_m: tuple[float, ...] = described("Recorded altitudes, highest first, m (the ground is added).")
+    parameters: tuple[str, ...] = described("Parameters sampled, in case order (the others stay nominal).")
+    design: MontecarloDesign = described("Sample design.")
+
+
+class SensitivitySettings(ResolvedModel):
+    """Sobol' indices."""
+
+    kind: Literal["sensitivity"] = "sensitivity"
+    n: Annotated[int, LIMITS["job.n@sensitivity"]] = described("Sobol' base count N, a power of two.")
+    seed: int = described("Random seed.")
+    altitudes_m: tuple[float, ...] = described("Altitudes of the east/north outputs, highest first, m.")
+    parameters: tuple[str, ...] = described("Parameters analysed, in case order.")
+    second_order: bool = described("Also estimate S2.")
+
+    @model_validator(mode="after")
+    def _power_of_two(self) -> Self:
+        if self.n & (self.n - 1):
+            lower = 1 << (self.n.bit_length() - 1)
+            raise_problems(
+                "SensitivitySettings",
+                [Problem(("n",), f"{self.n} must be a power of two for Sobol' sampling (e.g. {lower} or {2 * lower})")],
+            )
+        return self
+
+    @property
+    def runs_per_base(self) -> int:
+        """Simulations per base row: k + 2, or 2k + 2 with second-order indices."""
+        k = len(self.parameters)
+        return 2 * k + 2 if self.second_order else k + 2
+
+
+def example_jobs() -> dict[str, tuple[str, dict[str, Any]]]:
+    """One example ``job`` object per kind (OpenAPI examples, docs): kind -> (summary, job)."""
+    return {
+        JobKind.simulate: ("The nominal descent of CE-5", {}),
+        JobKind.montecarlo: ("Monte Carlo, 500 runs, two altitudes", {"n": 500, "seed": 1, "altitudes_m": [5000, 3000]}),
+        JobKind.sensitivity: ("Sobol' indices, N = 64", {"n": 64, "seed": 2}),
+        JobKind.tube: (
+            "A small reachable tube at 3 km",
+            {"altitudes_m": [3000], "population": 20, "generations": 10, "n": 200, "seed": 3},
+        ),
+    }

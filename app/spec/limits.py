@@ -1,0 +1,245 @@
+"""Physical plausibility limits of every number in a spec, each with the reason for it.
+
+One table, :data:`LIMITS`, keyed by the field's dotted path (``[]`` for every list item). The models
+use its entries as field metadata (``Annotated[float, LIMITS["capsule.mass_kg"]]``): the same object
+checks the value, puts ``minimum``/``maximum`` into the JSON Schema and names the limit and its
+reason in the error. The uncertainty box is held to the same limits (``app.spec.case``): every value
+the box reaches must be a value the spec would accept.
+
+Why limits at all: a value the engine can represent is not a value it can fly. A riser of 5e-324 m
+or a capsule of 1e-320 kg passes a "> 0" check and then makes the mass matrix singular; a job must be
+refused before it is queued, not fail in the worker. The lower bounds below sit where the two-body
+equations stop being a parachute system; the upper bounds beyond anything flown, so that no real case
+is refused.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from pydantic import GetCoreSchemaHandler, GetJsonSchemaHandler
+from pydantic.json_schema import JsonSchemaValue
+from pydantic_core import PydanticCustomError, core_schema
+
+
+@dataclass(frozen=True)
+class Limit:
+    """Closed interval [low, high] (open below when ``low_exclusive``) of a quantity in ``unit``.
+
+    Used as ``Annotated`` metadata on a float or int field: the field's own type check runs first
+    (strict, finite), then :meth:`check`.
+    """
+
+    low: float | None
+    high: float | None
+    unit: str
+    reason: str
+    low_exclusive: bool = False
+
+    def contains(self, value: float) -> bool:
+        """Whether ``value`` lies within the limit."""
+        if not math.isfinite(value):
+            return False
+        if self.low is not None and (value <= self.low if self.low_exclusive else value < self.low):
+            return False
+        return self.high is None or value <= self.high
+
+    def describe(self) -> str:
+        """The interval as text, e.g. ``[1, 20000] kg`` or ``> 0 m``."""
+        unit = f" {self.unit}" if self.unit else ""
+        if self.high is None:
+            return f"{'>' if self.low_exclusive else '>='} {self.low:g}{unit}"
+        if self.low is None:
+            return f"<= {self.high:g}{unit}"
+        return f"{'(' if self.low_exclusive else '['}{self.low:g}, {self.high:g}]{unit}"
+
+    def problem(self, value: float) -> str:
+        """The message for a value outside the limit."""
+        unit = f" {self.unit}" if self.unit else ""
+        return f"{value:g}{unit} is outside {self.describe()}: {self.reason}"
+
+    def check(self, value: Any) -> Any:
+        if not self.contains(float(value)):
+            raise PydanticCustomError("physical_limit", "{message}", {"message": self.problem(float(value))})
+        return value
+
+    def __get_pydantic_core_schema__(self, source: Any, handler: GetCoreSchemaHandler) -> core_schema.CoreSchema:
+        return core_schema.no_info_after_validator_function(self.check, handler(source))
+
+    def __get_pydantic_json_schema__(
+        self, schema: core_schema.CoreSchema, handler: GetJsonSchemaHandler
+    ) -> JsonSchemaValue:
+        out = handler(schema)
+        if self.low is not None:
+            out["exclusiveMinimum" if self.low_exclusive else "minimum"] = self.low
+        if self.high is not None:
+            out["maximum"] = self.high
+        return out
+
+
+ALTITUDE = Limit(
+    -500.0,
+    80_000.0,
+    "m",
+    "altitudes are above sea level: the lowest ground is about 430 m below it (Dead Sea shore); no "
+    "parachute opens above 50 km and the US Standard Atmosphere tables used here end near 86 km",
+)
+_STAGE_AREA = Limit(
+    0.1,
+    5000.0,
+    "m2",
+    "below 0.1 m2 (a pilot chute) a canopy carries nothing and its body degenerates; 5000 m2 is beyond "
+    "the largest parachute clusters flown",
+)
+_RAMP_TIME = Limit(
+    1e-3,
+    120.0,
+    "s",
+    "the drag area ramps linearly over this time: under 1 ms it is a step the integrator cannot "
+    "resolve (real canopies take 0.5 to 5 s); two minutes is longer than any inflation",
+)
+_OFFSET = Limit(
+    -1e6,
+    1e6,
+    "m",
+    "1000 km from the frame origin is another landing area: put the origin (latitude, longitude) there",
+)
+_DEGREES = Limit(-360.0, 360.0, "deg", "one full turn either way is every direction")
+_SEED = Limit(0, 2**32 - 1, "", "numpy and SALib take unsigned 32-bit seeds")
+
+#: Every limit of the spec, by dotted field path ("[]" stands for every item of a list).
+LIMITS: dict[str, Limit] = {
+    "spec_version": Limit(1, None, "", "the first version is 1; newer ones are migrated (app.spec.migrate)"),
+    # -- capsule
+    "capsule.mass_kg": Limit(
+        1.0,
+        20_000.0,
+        "kg",
+        "under 1 kg nothing is a reentry capsule (Stardust's was 46 kg) and the hinge equations lose "
+        "their conditioning; 20 t is twice the heaviest capsule landed under parachutes (Orion, about 9 t)",
+    ),
+    "capsule.inertia_kgm2[]": Limit(
+        1e-3,
+        1e6,
+        "kg m2",
+        "a 1 kg body 5 cm in radius has about 1e-3 kg m2, below that the attitude's time constant is far "
+        "under any step; a 20 t body 5 m across has about 6e4 kg m2",
+    ),
+    "capsule.cg_from_hinge_m": Limit(
+        0.01,
+        50.0,
+        "m",
+        "with the centre of mass on the hinge the capsule has no pendulum arm and the two-body system "
+        "degenerates; 50 m is beyond any riser attachment (the capsule hangs from its back shell)",
+    ),
+    "capsule.drag_area_m2": Limit(
+        0.0,
+        1000.0,
+        "m2",
+        "0 neglects capsule aerodynamics (paper assumption 4); 1000 m2 is a parachute, not a capsule "
+        "(a 5 m heat shield gives about 25 m2)",
+    ),
+    # -- parachute stages
+    "stages[].trigger.value_s": Limit(
+        0.0, 3600.0, "s", "seconds after the recovery sequence starts; no stage opens an hour later"
+    ),
+    "stages[].trigger.value_m": ALTITUDE,
+    "stages[].drag_area_m2": _STAGE_AREA,
+    "stages[].reefed_drag_area_m2": _STAGE_AREA,
+    "stages[].inflation_time_s": _RAMP_TIME,
+    "stages[].reefed_time_s": Limit(0.0, 600.0, "s", "reefing lines are cut within seconds to a minute"),
+    "stages[].disreef_time_s": _RAMP_TIME,
+    "stages[].canopy_mass_kg": Limit(
+        0.01,
+        1e6,
+        "kg",
+        "the canopy body's mass and inertia enter the 9x9 system and must not vanish; the top keeps the "
+        "analytic pendulum check (a canopy 1000 times the capsule) expressible, real canopies weigh 1 to "
+        "300 kg",
+    ),
+    "stages[].riser_length_m": Limit(
+        0.1,
+        500.0,
+        "m",
+        "a canopy on the hinge has no moment arm and its rotation equations become singular; 500 m is "
+        "longer than any riser plus suspension lines",
+    ),
+    "stages[].porosity": Limit(0.0, 0.6, "", "the added-mass fit covers solid to ribbon canopies, 0 to 0.6"),
+    "stages[].pitch_damping_cmq": Limit(
+        -50.0, 0.0, "per rad", "positive Cmq feeds the swing; published canopy values lie well above -50"
+    ),
+    "stages[].normal_force_factor": Limit(
+        0.0, 5.0, "", "a fraction of the drag-only normal force; 5 times is beyond any measured canopy"
+    ),
+    "stages[].transverse_added_mass_ratio": Limit(
+        0.0, 5.0, "", "a33 / a11 of canopies lies between 0.3 and 2; 5 leaves room for odd shapes"
+    ),
+    # -- deployment
+    "deployment.altitude_m": ALTITUDE,
+    "deployment.speed_mps": Limit(0.0, 1000.0, "m/s", "no parachute is deployed above Mach 3"),
+    "deployment.flight_path_angle_deg": Limit(
+        -90.0, 90.0, "deg", "angle below the horizontal: from straight up (-90) to straight down (90)"
+    ),
+    "deployment.heading_deg": _DEGREES,
+    "deployment.latitude_deg": Limit(-89.0, 89.0, "deg", "the local east-north frame degenerates at the poles"),
+    "deployment.longitude_deg": Limit(-180.0, 180.0, "deg", "WGS84 longitudes"),
+    "deployment.east_offset_m": _OFFSET,
+    "deployment.north_offset_m": _OFFSET,
+    "ground_altitude_m": Limit(
+        -500.0, 9000.0, "m", "from the Dead Sea shore (-430 m) to above Everest (8849 m)"
+    ),
+    # -- environment
+    "atmosphere.density_scale": Limit(
+        0.1,
+        3.0,
+        "",
+        "the day's density departs from the standard by tens of percent, never by a factor of 10 or 3",
+    ),
+    "wind.altitudes_m[]": ALTITUDE,
+    "wind.speed_mps[]": Limit(
+        0.0, 150.0, "m/s", "above 150 m/s (jet-stream record about 110 m/s) is outside any recovery weather"
+    ),
+    "wind.direction_from_deg[]": _DEGREES,
+    # -- uncertainty (each half width is also held to the limits of what it perturbs)
+    "uncertainty[].half_width": Limit(0.0, 1e6, "", "in the parameter's unit; 0 pins the parameter"),
+    "uncertainty[].sigma": Limit(
+        0.0, 1e6, "", "the Gaussian's standard deviation must be positive", low_exclusive=True
+    ),
+    # -- physics switches and integrator
+    "model.hinge_damping_nms": Limit(0.0, 1e5, "N m s", "a damper, not a brake: 1e5 N m s locks the hinge"),
+    "integrator.rtol": Limit(1e-13, 1e-2, "", "between double precision round-off and a useless 1 % error"),
+    "integrator.atol_m": Limit(1e-9, 100.0, "m", "between round-off at 10 km and an error of a ring's width"),
+    "integrator.max_step_s": Limit(1e-4, 60.0, "s", "a step cap below 0.1 ms only burns steps; over 60 s misses stages"),
+    "integrator.max_time_s": Limit(1.0, 86_400.0, "s", "a descent under parachutes lasts minutes, not a day"),
+    # -- job settings
+    "job.seed": _SEED,
+    "job.mc_seed": _SEED,
+    "job.altitudes_m[]": ALTITUDE,
+    "job.n": Limit(
+        0,
+        10_000_000,
+        "",
+        "10 million descents is a day of a large cluster; the job's kind narrows it (see job.n of each kind)",
+    ),
+    "job.budget": Limit(1, 100_000_000, "simulations", "the most any job may run; the server caps it lower"),
+    "job.population": Limit(
+        10,
+        1000,
+        "",
+        "below 10 weight vectors are too few for a front; above 1000 one subproblem costs more than a "
+        "paper-settings tube",
+    ),
+    "job.generations": Limit(1, 1000, "", "the paper runs 100; 1000 is ten times its effort"),
+    "job.n_angles": Limit(8, 100_000, "", "vertices of the common angular grid of the rings"),
+    # -- job settings of one kind (checked when the job is resolved)
+    "job.n@montecarlo": Limit(1, 10_000_000, "runs", "a Monte Carlo job needs at least one sampled run"),
+    "job.n@sensitivity": Limit(2, 1_048_576, "", "Sobol' base count N: a power of two, from 2 to 2^20"),
+    "job.n@tube": Limit(0, 200_000, "runs", "the tube's Monte Carlo check (0 skips it)"),
+}
+
+
+def limit(path: str) -> Limit:
+    """The limit of a field; a KeyError at import time if the table and the models disagree."""
+    return LIMITS[path]
