@@ -11,28 +11,24 @@ import logging
 import threading
 import uuid
 from collections.abc import Sequence
-from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from celery import Celery
 from kombu.transport.sqlalchemy import Transport as _SQLAlchemyTransport
 
 from app.config import Settings
+from app.schemas.jobs import JobStatus
 from app.store import JobRecord, JobStore
 
 if TYPE_CHECKING:
-    from app.schemas.case import CaseSpec
+    from app.preflight import ResolvedJob
+    from app.spec import Spec
 
 log = logging.getLogger(__name__)
 
 TASK_RUN_JOB = "tubes.run_job"
 TASK_TUBE_PART = "tubes.tube_part"
 TASK_TUBE_ASSEMBLE = "tubes.tube_assemble"
-
-KINDS = ("simulate", "montecarlo", "sensitivity", "tube")
-JOB_KEYS = frozenset({"seed", "altitudes_m", "n", "budget", "population", "generations", "parameters"})
-
-DEFAULT_SOBOL_N = 256
 
 
 class EmbeddedTransport(_SQLAlchemyTransport):
@@ -92,127 +88,18 @@ def make_celery(settings: Settings, *, main: str = "tubes", include: Sequence[st
     return app
 
 
-# -- spec checks before anything is queued --------------------------------------------------------
-class SpecProblemError(ValueError):
-    """A spec that cannot run, located like a pydantic error: ``loc`` inside the request body."""
-
-    def __init__(self, loc: Sequence[str | int], message: str, kind: str = "value_error") -> None:
-        super().__init__(message)
-        self.loc = tuple(loc)
-        self.message = message
-        self.kind = kind
-
-
-def field_to_loc(field: str) -> tuple[str | int, ...]:
-    """``"stages[1].trigger.value_m"`` -> ``("stages", 1, "trigger", "value_m")``."""
-    loc: list[str | int] = []
-    for part in field.replace("]", "").split("."):
-        name, *indices = part.split("[")
-        if name:
-            loc.append(name)
-        loc.extend(int(i) for i in indices if i.isdigit())
-    return tuple(loc)
-
-
-def engine_loc(field: str) -> tuple[str | int, ...]:
-    """Where an engine ``CaseError.field`` lives in the request: job settings go under spec.job."""
-    loc = field_to_loc(field)
-    if not loc or loc[0] == "case":
-        return ("spec",)
-    return ("spec", "job", *loc) if loc[0] in JOB_KEYS else ("spec", *loc)
-
-
-@dataclass(frozen=True)
-class Preflight:
-    """A spec that passed every check, with its simulation estimate and effective budget."""
-
-    spec: dict[str, Any]
-    job: dict[str, Any]
-    estimated_simulations: int
-    budget: int
-
-
-def job_settings(kind: str, spec: dict[str, Any], n_parameters: int) -> dict[str, Any]:
-    """The job settings with the defaults this service uses filled in (shared by API and worker).
-
-    A tube's defaults (population, generations, the Monte Carlo check) are the engine's TubeSettings.
-    """
-    job = dict(spec.get("job") or {})
-    job.setdefault("seed", 0)
-    if kind == "montecarlo":
-        from app.engine.montecarlo import DEFAULT_N
-
-        job.setdefault("n", DEFAULT_N)
-    elif kind == "sensitivity":
-        job.setdefault("n", DEFAULT_SOBOL_N)
-    return job
-
-
-def _engine_estimate(kind: str, case: Any, job: dict[str, Any]) -> int:
-    """Simulations the job will run at most, using the engine's own checks (they raise CaseError)."""
-    from app.engine.montecarlo import resolve_altitudes
-
-    if kind == "tube":
-        from app.engine.reach import TubeSettings
-
-        # Validates altitudes, parameters, population, generations and a requested budget, and
-        # shrinks the run to fit that budget exactly as the worker will.
-        tube = TubeSettings.from_job(case, job)
-        return tube.overhead_simulations + tube.planned_evaluations
-    resolve_altitudes(case, job.get("altitudes_m"))
-    if kind == "simulate":
-        return 1
-    if kind == "montecarlo":
-        return int(job["n"]) + 1
-    from app.engine.sensitivity import check_power_of_two
-
-    k = len(job.get("parameters") or []) or len(case.parameter_names)
-    return check_power_of_two(int(job["n"]), "n", None, k + 2) * (k + 2) + 1
-
-
-def preflight(kind: str, spec: CaseSpec, settings: Settings) -> Preflight:
-    """Check a spec completely (schema, engine physics, job settings, budget) before it is queued.
+# -- resolution before anything is queued ---------------------------------------------------------
+def preflight(kind: str, spec: Spec, settings: Settings) -> ResolvedJob:
+    """Resolve a request completely (job settings, box, budget against the server's cap) before it is queued.
 
     Raises
     ------
-    SpecProblemError
-        Located at the offending field of the request body.
+    CaseError
+        Every problem, located in the spec (the API answers 422 at ``body.spec.<loc>``).
     """
-    from app.engine import CaseError, load_case
+    from app.preflight import resolve
 
-    data = spec.model_dump(mode="json", exclude_unset=True)
-    try:
-        case = load_case(data)
-    except CaseError as exc:
-        raise SpecProblemError(engine_loc(exc.field), exc.message) from None
-    job = job_settings(kind, data, len(case.parameter_names))
-    names = case.parameter_names
-    for i, name in enumerate(job.get("parameters") or []):
-        if name not in names:
-            raise SpecProblemError(
-                ("spec", "job", "parameters", i), f"{name!r} is not in this case's uncertainty list {list(names)}"
-            )
-    if kind in ("montecarlo", "sensitivity", "tube") and not names:
-        raise SpecProblemError(("spec", "uncertainty"), f"a {kind} job needs at least one uncertain parameter")
-    requested = job.get("budget")
-    if requested is not None and requested > settings.max_budget:
-        raise SpecProblemError(
-            ("spec", "job", "budget"),
-            f"{requested} simulations is above this server's cap of {settings.max_budget} (TUBES_MAX_BUDGET)",
-        )
-    budget = min(requested or settings.max_budget, settings.max_budget)
-    try:
-        estimate = _engine_estimate(kind, case, job)
-    except CaseError as exc:
-        raise SpecProblemError(engine_loc(exc.field), exc.message) from None
-    if estimate > budget:
-        field = {"montecarlo": "n", "sensitivity": "n", "tube": "population"}.get(kind, "budget")
-        raise SpecProblemError(
-            ("spec", "job", field),
-            f"this {kind} job needs about {estimate} simulations, above its budget of {budget}"
-            + ("" if requested else " (the server cap, TUBES_MAX_BUDGET)"),
-        )
-    return Preflight(spec=data, job=job, estimated_simulations=estimate, budget=budget)
+    return resolve(kind, spec, settings.max_budget)
 
 
 # -- the service ----------------------------------------------------------------------------------
@@ -243,7 +130,7 @@ class JobService:
     def submit(
         self,
         kind: str,
-        checked: Preflight,
+        checked: ResolvedJob,
         *,
         owner: str | None = None,
         idempotency_key: str | None = None,
@@ -251,7 +138,7 @@ class JobService:
     ) -> tuple[JobRecord, bool]:
         """Store the job and queue it; returns the record and whether it is new."""
         record, created = self.store.create_job(
-            str(uuid.uuid4()), kind, checked.spec, budget=checked.budget, owner=owner,
+            str(uuid.uuid4()), kind, checked.stored(), budget=checked.budget, owner=owner,
             idempotency_key=idempotency_key, request_hash=request_hash,
         )  # fmt: skip
         if created:
@@ -287,7 +174,7 @@ class JobService:
         record = self.store.cancel(job_id)
         if record is None:
             raise JobNotFoundError(job_id)
-        if record.status != "cancelled":
+        if record.status != JobStatus.cancelled:
             raise JobFinishedError(record)
         self._revoke(record.task_ids)
         return record

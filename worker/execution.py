@@ -9,16 +9,19 @@ from __future__ import annotations
 
 import logging
 import uuid
-from typing import Any
 
 from celery import Celery, chord
 from celery.exceptions import SoftTimeLimitExceeded
 
-from app.jobs import TASK_TUBE_ASSEMBLE, TASK_TUBE_PART, job_settings
+from app.engine.reach.settings import TubeSettings
+from app.jobs import TASK_TUBE_ASSEMBLE, TASK_TUBE_PART
+from app.preflight import ResolvedJob
+from app.schemas.jobs import JobStatus
+from app.spec import Case, CaseError
 from app.store import ASSEMBLY_STAGE, FANOUT_STAGE, JobRecord
 from worker.context import WorkerContext
 from worker.progress import JobCancelledError, JobMonitor
-from worker.runners import LOCAL_RUNNERS
+from worker.runners import run_local
 
 log = logging.getLogger(__name__)
 
@@ -30,8 +33,6 @@ ASSEMBLY_BASE = PLAN_SHARE + PARTS_SHARE
 
 
 def _describe(exc: BaseException) -> str:
-    from app.engine import CaseError
-
     if isinstance(exc, CaseError):
         return f"{exc.field}: {exc.message}"
     if isinstance(exc, SoftTimeLimitExceeded):
@@ -39,29 +40,18 @@ def _describe(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}"
 
 
-def _engine_job(kind: str, job: JobRecord, case: Any) -> dict[str, Any]:
-    cfg = job_settings(kind, job.spec or {}, len(case.parameter_names))
-    if kind != "tube":
-        # Monte Carlo and Sobol check their sample counts against the job's effective budget.
-        cfg["budget"] = job.budget
-    return cfg
-
-
 def execute_job(ctx: WorkerContext, app: Celery, job_id: str, hostname: str) -> str:
     """Run a job, or for a tube plan it and fan the subproblems out as a chord."""
-    from app.engine import load_case
-
     store, settings = ctx.store, ctx.settings
     job = store.claim(job_id, hostname, stale_after_s=settings.heartbeat_timeout_s, max_attempts=settings.max_attempts)
     if job is None:
         return "skipped"  # another runner has it, it is finished or cancelled, or out of attempts
     try:
-        case = load_case(job.spec or {})
-        cfg = _engine_job(job.kind, job, case)
-        if job.kind == "tube":
-            return _start_tube(ctx, app, job, case, cfg)
+        resolved = ResolvedJob.from_stored(job.spec, job.kind, job.budget)
+        if isinstance(resolved.settings, TubeSettings):
+            return _start_tube(ctx, app, job, resolved.case, resolved.settings)
         with JobMonitor(store, job_id, interval_s=settings.heartbeat_interval_s) as monitor:
-            outcome = LOCAL_RUNNERS[job.kind](case, cfg, monitor.progress)
+            outcome = run_local(resolved, monitor.progress)
         store.succeed(job_id, outcome.result, summary=outcome.summary, simulations_used=outcome.simulations)
         return "succeeded"
     except JobCancelledError:
@@ -72,11 +62,10 @@ def execute_job(ctx: WorkerContext, app: Celery, job_id: str, hostname: str) -> 
         return "failed"
 
 
-def _start_tube(ctx: WorkerContext, app: Celery, job: JobRecord, case: Any, cfg: dict[str, Any]) -> str:
-    from app.engine.reach import TubeSettings, plan_tube
+def _start_tube(ctx: WorkerContext, app: Celery, job: JobRecord, case: Case, tube_settings: TubeSettings) -> str:
+    from app.engine.reach import plan_tube
 
     store, settings = ctx.store, ctx.settings
-    tube_settings = TubeSettings.from_job(case, cfg)
     with JobMonitor(store, job.id, interval_s=settings.heartbeat_interval_s, weight=PLAN_SHARE) as monitor:
         monitor.progress(0.0, "plan")
         subs = plan_tube(case, tube_settings)
@@ -104,17 +93,16 @@ def execute_part(
     ctx: WorkerContext, app: Celery, job_id: str, idx: int, standalone: bool, worker: str = "worker"
 ) -> int | str:
     """Solve one group of tube subproblems; a re-sent (standalone) part triggers the assembly itself."""
-    from app.engine import load_case
     from app.engine.reach import Subproblem, solve_subproblems
 
     store, settings = ctx.store, ctx.settings
-    if store.status(job_id) != "running":
+    if store.status(job_id) != JobStatus.running:
         return "skipped"
     payload = store.claim_part(job_id, idx, stale_after_s=settings.heartbeat_timeout_s, worker=worker)
     if payload is None:
         return "skipped"  # done already, or being solved by a live worker
     try:
-        case = load_case(store.get_spec(job_id) or {})
+        case = ResolvedJob.from_stored(store.get_spec(job_id), "tube").case
         subs = [Subproblem.from_dict(d) for d in payload]
         with JobMonitor(
             store, job_id, interval_s=settings.heartbeat_interval_s, part=idx,
@@ -136,8 +124,7 @@ def execute_part(
 
 def execute_assembly(ctx: WorkerContext, job_id: str) -> str:
     """Build the rings from every part's candidates, compare with Monte Carlo, store the tube."""
-    from app.engine import load_case
-    from app.engine.reach import SubproblemResult, TubeSettings, assemble_tube
+    from app.engine.reach import SubproblemResult, assemble_tube
 
     store, settings = ctx.store, ctx.settings
     if not store.claim_assembly(job_id):
@@ -148,11 +135,10 @@ def execute_assembly(ctx: WorkerContext, job_id: str) -> str:
             # Fired early (a part was re-sent meanwhile): hand liveness back to the parts.
             store.report_progress(job_id, 0.0, FANOUT_STAGE)
             return "waiting for parts"
-        spec = store.get_spec(job_id) or {}
-        case = load_case(spec)
-        job = store.get_job(job_id, full=False)
-        assert job is not None
-        tube_settings = TubeSettings.from_job(case, job_settings("tube", spec, len(case.parameter_names)))
+        resolved = ResolvedJob.from_stored(store.get_spec(job_id), "tube")
+        case, tube_settings = resolved.case, resolved.settings
+        if not isinstance(tube_settings, TubeSettings):
+            raise CaseError("resolved.settings", f"a {resolved.kind.value} job has no tube to assemble")
         results = [SubproblemResult.from_dict(d) for idx in sorted(by_part) for d in by_part[idx]]
         with JobMonitor(
             store, job_id, interval_s=settings.heartbeat_interval_s,

@@ -1,17 +1,20 @@
 """What each job kind computes: engine calls in, a GeoJSON result and a JSON summary out.
 
-Kept apart from the Celery tasks so that the mapping from a spec to the engine can be read (and run
-from a notebook) without a broker.
+Kept apart from the Celery tasks so that the mapping from a resolved job to the engine can be read
+(and run from a notebook) without a broker. Every runner takes the job's resolved settings as they
+were stored at submission; nothing is parsed or defaulted here.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-Progress = Callable[[float, str], None]
+from app.engine.descent_model import Progress
+from app.preflight import ResolvedJob
+from app.spec import Case, MonteCarloSettings, SensitivitySettings, SimulateSettings
+
 MAX_MC_CHUNK = 2000
 
 
@@ -24,23 +27,25 @@ class Outcome:
     simulations: int
 
 
-def run_simulate(case: Any, job: dict[str, Any], progress: Progress) -> Outcome:
+def run_simulate(case: Case, settings: SimulateSettings, progress: Progress) -> Outcome:
     """The nominal descent: its track as a LineString with altitudes, and the landing point."""
     from app.engine import simulate
     from app.engine.geo import feature_collection, linestring_feature, point_feature
 
     progress(0.05, "simulate")
     traj = simulate(case)
-    step = max(1, len(traj.time_s) // 1000)  # a readable track, not every integrator step
-    keep = list(range(0, len(traj.time_s), step))
-    if keep[-1] != len(traj.time_s) - 1:
-        keep.append(len(traj.time_s) - 1)
-    features = [
-        linestring_feature(
-            traj.lon_deg[keep], traj.lat_deg[keep], {"kind": "nominal"}, altitude_m=traj.altitude_m[keep]
-        )
-    ]
     summary: dict[str, Any] = {"status": traj.status, "steps": traj.steps, "landing": dict(traj.landing)}
+    features = []
+    if len(traj.time_s):
+        step = max(1, len(traj.time_s) // 1000)  # a readable track, not every integrator step
+        keep = list(range(0, len(traj.time_s), step))
+        if keep[-1] != len(traj.time_s) - 1:
+            keep.append(len(traj.time_s) - 1)
+        features.append(
+            linestring_feature(
+                traj.lon_deg[keep], traj.lat_deg[keep], {"kind": "nominal"}, altitude_m=traj.altitude_m[keep]
+            )
+        )
     if traj.landed:
         landing = traj.landing
         features.append(
@@ -54,19 +59,20 @@ def run_simulate(case: Any, job: dict[str, Any], progress: Progress) -> Outcome:
     return Outcome(feature_collection(features, {"kind": "simulate", **summary}), summary, 1)
 
 
-def run_montecarlo(case: Any, job: dict[str, Any], progress: Progress) -> Outcome:
+def run_montecarlo(case: Case, settings: MonteCarloSettings, progress: Progress, budget: int | None) -> Outcome:
     """Target-shooting Monte Carlo: clouds, hulls and landing statistics per altitude."""
     from app.engine.montecarlo import run_montecarlo as engine_montecarlo
 
-    n = int(job["n"])
+    n = settings.n
     result = engine_montecarlo(
         case,
         n,
-        job.get("altitudes_m"),
-        int(job.get("seed", 0)),
+        settings.altitudes_m,
+        settings.seed,
         progress,
-        parameters=job.get("parameters"),
-        budget=job.get("budget"),
+        design=settings.design,
+        parameters=settings.parameters,
+        budget=budget,
         # Batches of at most 2000 runs: progress (and a cancel) is noticed every few seconds even
         # for a very large n, while each batch still keeps the numba threads busy.
         chunk=max(256, min(math.ceil(n / 20), MAX_MC_CHUNK)),
@@ -75,18 +81,19 @@ def run_montecarlo(case: Any, job: dict[str, Any], progress: Progress) -> Outcom
     return Outcome(result.to_geojson(case), summary, int(summary.get("n_simulations", result.n + 1)))
 
 
-def run_sensitivity(case: Any, job: dict[str, Any], progress: Progress) -> Outcome:
+def run_sensitivity(case: Case, settings: SensitivitySettings, progress: Progress, budget: int | None) -> Outcome:
     """Sobol' indices; the result has one Feature without geometry that carries them."""
     from app.engine.sensitivity import run_sobol
 
     result = run_sobol(
         case,
-        int(job["n"]),
-        job.get("altitudes_m"),
-        int(job.get("seed", 0)),
+        settings.n,
+        settings.altitudes_m,
+        settings.seed,
         progress,
-        parameters=job.get("parameters"),
-        budget=job.get("budget"),
+        parameters=settings.parameters,
+        budget=budget,
+        second_order=settings.second_order,
     )
     doc = result.to_json()
     # RFC 7946 allows a Feature with a null geometry: the indices are not a place, but the result
@@ -95,8 +102,13 @@ def run_sensitivity(case: Any, job: dict[str, Any], progress: Progress) -> Outco
     return Outcome({"type": "FeatureCollection", "features": [feature]}, doc, int(result.n_simulations))
 
 
-LOCAL_RUNNERS: dict[str, Callable[[Any, dict[str, Any], Progress], Outcome]] = {
-    "simulate": run_simulate,
-    "montecarlo": run_montecarlo,
-    "sensitivity": run_sensitivity,
-}
+def run_local(job: ResolvedJob, progress: Progress) -> Outcome:
+    """Run a job that needs no fan-out (every kind but the tube) in this process."""
+    s = job.settings
+    if isinstance(s, SimulateSettings):
+        return run_simulate(job.case, s, progress)
+    if isinstance(s, MonteCarloSettings):
+        return run_montecarlo(job.case, s, progress, job.budget)
+    if isinstance(s, SensitivitySettings):
+        return run_sensitivity(job.case, s, progress, job.budget)
+    raise TypeError(f"a {job.kind.value} job is not run locally")

@@ -13,7 +13,8 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
-from app.jobs import BrokerUnavailableError, JobFinishedError, JobNotFoundError, SpecProblemError
+from app.jobs import BrokerUnavailableError, JobFinishedError, JobNotFoundError
+from app.spec import CaseError
 from app.store import IdempotencyConflictError
 
 
@@ -35,8 +36,11 @@ async def _request_validation(_: Request, exc: Exception) -> JSONResponse:
 
 
 async def _spec_problem(_: Request, exc: Exception) -> JSONResponse:
-    assert isinstance(exc, SpecProblemError)
-    return validation_error(("body", *exc.loc), exc.message, exc.kind)
+    # A request's spec that the models accepted but its resolution refused (app.preflight): every
+    # problem, located in the body like pydantic's own.
+    assert isinstance(exc, CaseError)
+    detail = [{"loc": ["body", "spec", *p.loc], "msg": p.message, "type": p.kind} for p in exc.problems]
+    return JSONResponse(status_code=422, content={"detail": detail})
 
 
 async def _idempotency(_: Request, exc: Exception) -> JSONResponse:
@@ -66,7 +70,7 @@ async def _broker(_: Request, exc: Exception) -> JSONResponse:
 
 def install(app: FastAPI) -> None:
     app.add_exception_handler(RequestValidationError, _request_validation)
-    app.add_exception_handler(SpecProblemError, _spec_problem)
+    app.add_exception_handler(CaseError, _spec_problem)
     app.add_exception_handler(IdempotencyConflictError, _idempotency)
     app.add_exception_handler(JobNotFoundError, _not_found)
     app.add_exception_handler(JobFinishedError, _finished)

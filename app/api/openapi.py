@@ -9,17 +9,9 @@ from typing import Any
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 
-log = logging.getLogger(__name__)
+from app.spec import example_jobs
 
-EXAMPLE_JOBS: dict[str, tuple[str, dict[str, Any]]] = {
-    "simulate": ("The nominal descent of CE-5", {}),
-    "montecarlo": ("Monte Carlo, 500 runs, two altitudes", {"n": 500, "seed": 1, "altitudes_m": [5000, 3000]}),
-    "sensitivity": ("Sobol' indices, N = 64", {"n": 64, "seed": 2}),
-    "tube": (
-        "A small reachable tube at 3 km",
-        {"altitudes_m": [3000], "population": 20, "generations": 10, "n": 200, "seed": 3},
-    ),
-}
+log = logging.getLogger(__name__)
 
 
 def job_examples() -> dict[str, Any]:
@@ -37,7 +29,7 @@ def job_examples() -> dict[str, Any]:
             "summary": summary,
             "value": {"kind": kind, "spec": {**copy.deepcopy(case), **({"job": job} if job else {})}},
         }
-        for kind, (summary, job) in EXAMPLE_JOBS.items()
+        for kind, (summary, job) in example_jobs().items()
     }
 
 

@@ -8,42 +8,37 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
+from rich.console import Console
 
-from app.engine import CaseError, load_case, simulate
+from app.commands.spec_input import refuse, resolve_spec
+from app.engine import Case, CaseError, Trajectory, simulate
 from app.engine.geo import feature_collection, linestring_feature, point_feature
+from app.spec import JobKind, SimulateSettings, Spec
 
 
-def _load_spec(spec: str) -> tuple[Any, dict[str, Any]]:
-    """A case from a built-in name or a JSON file, and the spec's optional `job` settings."""
-    path = Path(spec)
-    job: dict[str, Any] = {}
-    if path.exists():
-        try:
-            data = json.loads(path.read_text())
-        except json.JSONDecodeError as exc:
-            raise typer.BadParameter(f"{spec} is not valid JSON: {exc}") from None
-        job = data.get("job") or {}
-        source: Any = data
-    else:
-        source = spec
-    try:
-        return load_case(source), job
-    except CaseError as exc:
-        raise typer.BadParameter(str(exc)) from None
-
-
-def _parse_altitudes(text: str | None) -> list[float]:
+def _parse_altitudes(text: str | None) -> list[float] | None:
     if not text:
-        return []
+        return None
     try:
         return [float(x) for x in text.split(",") if x.strip()]
     except ValueError:
-        raise typer.BadParameter(f"--altitudes must be comma-separated metres, got {text!r}") from None
+        raise CaseError("--altitudes", f"must be comma-separated metres, got {text!r}") from None
 
 
-def case_command(name: Annotated[str, typer.Argument(help="built-in case name or JSON file")] = "ce5") -> None:
+def case_command(
+    name: Annotated[str, typer.Argument(help="built-in case name or JSON file")] = "ce5",
+    schema: Annotated[bool, typer.Option("--schema", help="Print the JSON Schema of a spec instead.")] = False,
+) -> None:
     """Print a case (with every value's source) as JSON: the spec other commands and the API take."""
-    case, _ = _load_spec(name)
+    if schema:
+        typer.echo(json.dumps(Spec.model_json_schema(by_alias=True), indent=2))
+        return
+    from app.commands.spec_input import read_spec
+
+    try:
+        case = read_spec(name).case()
+    except CaseError as exc:
+        raise refuse(Console(stderr=True), exc) from None
     typer.echo(json.dumps(case.to_dict(), indent=2))
 
 
@@ -53,12 +48,16 @@ def simulate_command(
     out: Annotated[Path | None, typer.Option(help="directory for trajectory.csv and trajectory.geojson")] = None,
 ) -> None:
     """Simulate the nominal descent and print landing point, descent time and speeds at altitudes."""
-    case, job = _load_spec(spec)
-    levels = _parse_altitudes(altitudes) or list(job.get("altitudes_m") or [9000.0, 7000.0, 5000.0, 3000.0])
+    try:
+        job = resolve_spec(JobKind.simulate, spec, altitudes_m=_parse_altitudes(altitudes))
+    except CaseError as exc:
+        raise refuse(Console(stderr=True), exc) from None
+    case, settings = job.case, job.settings
+    assert isinstance(settings, SimulateSettings)
     tr = simulate(case)
     summary: dict[str, Any] = {"case": case.name, "status": tr.status, "steps": tr.steps, "landing": tr.landing}
-    crossings = []
-    for h in levels:
+    crossings: list[dict[str, Any]] = []
+    for h in settings.altitudes_m:
         try:
             crossings.append(tr.at_altitude(h))
         except CaseError as exc:
@@ -73,7 +72,7 @@ def simulate_command(
         raise typer.Exit(code=1)
 
 
-def trajectory_geojson(case: Any, tr: Any) -> dict[str, Any]:
+def trajectory_geojson(case: Case, tr: Trajectory) -> dict[str, Any]:
     """The nominal trajectory as a LineString (lon, lat, altitude) and its landing Point."""
     feats = [linestring_feature(tr.lon_deg, tr.lat_deg, {"kind": "nominal", "case": case.name}, tr.altitude_m)]
     if tr.landed:
@@ -87,7 +86,7 @@ def trajectory_geojson(case: Any, tr: Any) -> dict[str, Any]:
     return feature_collection(feats)
 
 
-def write_trajectory(case: Any, tr: Any, out: Path) -> None:
+def write_trajectory(case: Case, tr: Trajectory, out: Path) -> None:
     """Write trajectory.csv (one row per integration step) and trajectory.geojson."""
     with open(out / "trajectory.csv", "w", newline="") as fh:
         w = csv.writer(fh)
@@ -114,13 +113,18 @@ def validate_command(
     out: Annotated[Path | None, typer.Option(help="directory for validation.json and validation.png")] = None,
 ) -> None:
     """Fly the model from a measured trace's first sample and report altitude and speed errors."""
+    from app.commands.spec_input import read_spec
     from app.engine.validation import read_trace, validate_against_trace
 
-    c, _ = _load_spec(case)
+    console = Console(stderr=True)
+    try:
+        c = read_spec(case).case()
+    except CaseError as exc:
+        raise refuse(console, exc) from None
     try:
         tr = read_trace(trace)
     except CaseError as exc:
-        raise typer.BadParameter(str(exc)) from None
+        raise refuse(console, exc, under="") from None  # the trace names its own fields
     except FileNotFoundError:
         raise typer.BadParameter(f"no such file: {trace}") from None
     report = validate_against_trace(c, tr, flight_path_angle)

@@ -4,33 +4,19 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 from rich.console import Console
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
-from app.engine.errors import CaseError
+from app.commands.progress import progress_bar
+from app.commands.spec_input import DryRunOpt, OutOpt, SeedOpt, SpecArg, dry_run, refuse, resolve_spec
+from app.spec import CaseError, JobKind
 
-
-def read_spec(spec: str) -> tuple[Any, dict[str, Any]]:
-    """A case and the spec's ``job`` object from a JSON file (what ``tubes case ce5`` prints) or a built-in name."""
-    from app.engine import load_case
-
-    path = Path(spec)
-    if not path.exists():
-        return load_case(spec), {}
-    try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise CaseError("spec", f"{path} is not valid JSON: {exc}") from None
-    if not isinstance(data, dict):
-        raise CaseError("spec", "must be a JSON object (a case dictionary)")
-    job = data.get("job") or {}
-    if not isinstance(job, dict):
-        raise CaseError("job", "must be an object")
-    return load_case(data), dict(job)
+if TYPE_CHECKING:
+    from app.engine.descent_model import DescentModel
+    from app.engine.reach import TubeResult
 
 
 def parse_altitudes(text: str) -> list[float]:
@@ -44,7 +30,7 @@ def parse_altitudes(text: str) -> list[float]:
     return values
 
 
-def write_outputs(case: Any, result: Any, out: Path, tile_url: str | None) -> list[Path]:
+def write_outputs(case: DescentModel, result: TubeResult, out: Path, tile_url: str | None) -> list[Path]:
     """tube.geojson, rings.csv, metrics.json, the PNGs and tube.html into ``out``."""
     from app.engine.plots_tube import write_plots
 
@@ -69,12 +55,12 @@ def _map_html(geojson: dict[str, Any], tile_url: str | None) -> str:
 
 
 def tube(
-    spec: Annotated[str, typer.Argument(help="JSON file of a case dict (optionally with a 'job'), or 'ce5'.")],
-    out: Annotated[Path, typer.Option("--out", "-o", help="Output directory (created if missing).")],
+    spec: SpecArg,
+    out: OutOpt,
     budget: Annotated[
         int | None, typer.Option("--budget", help="Max simulations of the whole job; reduces population/generations.")
     ] = None,
-    seed: Annotated[int | None, typer.Option("--seed", help="Random seed (default: job.seed, else 0).")] = None,
+    seed: SeedOpt = None,
     altitudes: Annotated[
         str | None, typer.Option("--altitudes", help="Comma-separated ring altitudes, m (default 9000,...,1000).")
     ] = None,
@@ -82,45 +68,31 @@ def tube(
     tiles: Annotated[
         str | None, typer.Option("--tiles", help="Basemap URL template for tube.html (default: none, offline).")
     ] = None,
+    dry: DryRunOpt = False,
 ) -> None:
     """Reachable tube by MOEA/D (8 subproblems per altitude): tube.geojson, rings.csv, metrics.json, PNGs, map."""
     from app.engine.reach import TubeSettings, compute_tube
 
     console = Console(stderr=True)
     try:
-        case, job = read_spec(spec)
-        if budget is not None:
-            job["budget"] = budget
-        if seed is not None:
-            job["seed"] = seed
-        if altitudes is not None:
-            job["altitudes_m"] = parse_altitudes(altitudes)
         if workers is not None and workers < 1:
             raise CaseError("--workers", f"must be >= 1, got {workers}")
-        settings = TubeSettings.from_job(case, job)
+        levels = None if altitudes is None else parse_altitudes(altitudes)
+        job = resolve_spec(JobKind.tube, spec, budget=budget, seed=seed, altitudes_m=levels)
+        if dry:
+            dry_run(job, workers)
+            return
+        settings = job.settings
+        assert isinstance(settings, TubeSettings)
         console.print(
             f"{settings.n_subproblems} subproblems, population {settings.population}, "
-            f"{settings.generations} generations"
-            + (f" ({settings.budget_note})" if settings.budget_note else "")
+            f"{settings.generations} generations" + (f" ({settings.budget_note})" if settings.budget_note else "")
         )
-        columns = (
-            TextColumn("[bold]{task.description}"),
-            BarColumn(),
-            TextColumn("{task.percentage:>5.1f} %"),
-            TimeElapsedColumn(),
-            TimeRemainingColumn(),
-        )
-        with Progress(*columns, console=console) as bar:
-            task = bar.add_task("tube", total=1.0)
-
-            def update(fraction: float, stage: str) -> None:
-                bar.update(task, completed=max(0.0, min(1.0, fraction)), description=stage)
-
-            result = compute_tube(case, settings, update, workers)
-        written = write_outputs(case, result, out, tiles)
+        with progress_bar(console, "tube") as update:
+            result = compute_tube(job.case, settings, update, workers)
+        written = write_outputs(job.case, result, out, tiles)
     except CaseError as exc:
-        console.print(f"[red]error[/red] in [bold]{exc.field}[/bold]: {exc.message}")
-        raise typer.Exit(code=2) from None
+        raise refuse(console, exc) from None
 
     metrics = result.metrics()
     table = Table(title=f"Reachable tube: {metrics['simulations']} simulations, {metrics['wall_time_s']:.0f} s")

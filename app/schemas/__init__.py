@@ -1,15 +1,13 @@
-"""Pydantic request/response models: the only place that knows the HTTP shapes."""
+"""Pydantic response models of the API; the request models are the spec's (``app.spec``)."""
 
-from app.schemas.case import CaseSpec, JobSettings
-from app.schemas.jobs import HealthPublic, JobCreate, JobKind, JobPublic, JobsPublic, JobStatus, ResultFormat
+from app.schemas.jobs import HealthPublic, JobPublic, JobsPublic, JobStatus, ResultFormat
+from app.spec import JobCreate, JobKind
 
 __all__ = [
-    "CaseSpec",
     "HealthPublic",
     "JobCreate",
     "JobKind",
     "JobPublic",
-    "JobSettings",
     "JobStatus",
     "JobsPublic",
     "ResultFormat",

@@ -1,4 +1,7 @@
-"""Job request and response models (the Create/Public families of the FastAPI full-stack template)."""
+"""Job response models (the Public family of the FastAPI full-stack template).
+
+The request (``JobCreate``: kind + spec) is the spec's own model, ``app.spec.JobCreate``.
+"""
 
 from __future__ import annotations
 
@@ -6,16 +9,9 @@ from datetime import UTC, datetime
 from enum import StrEnum
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, Field
 
-from app.schemas.case import CaseSpec
-
-
-class JobKind(StrEnum):
-    simulate = "simulate"
-    montecarlo = "montecarlo"
-    sensitivity = "sensitivity"
-    tube = "tube"
+from app.spec import JobKind
 
 
 class JobStatus(StrEnum):
@@ -30,16 +26,6 @@ class ResultFormat(StrEnum):
     geojson = "geojson"
     kml = "kml"
     csv = "csv"
-
-
-class JobCreate(BaseModel):
-    """A job to run: its kind and the spec (a Case, optionally with job settings under `job`)."""
-
-    model_config = ConfigDict(extra="forbid", strict=True)
-
-    # strict=False here only: strict mode would want a JobKind instance, but JSON carries a string.
-    kind: JobKind = Field(strict=False, description="simulate | montecarlo | sensitivity | tube")
-    spec: CaseSpec
 
 
 class JobLinks(BaseModel):
@@ -81,7 +67,7 @@ class JobPublic(BaseModel):
         if record.started_at is not None:
             queued_s = (record.started_at - record.created_at).total_seconds()
             run_s = ((record.finished_at or now) - record.started_at).total_seconds()
-        elif record.status == "queued":
+        elif record.status == JobStatus.queued:
             queued_s = (now - record.created_at).total_seconds()
         return JobPublic(
             id=record.id,
@@ -103,6 +89,21 @@ class JobPublic(BaseModel):
             ),
             links=JobLinks(self=f"{base_url}/jobs/{record.id}", result=f"{base_url}/jobs/{record.id}/result"),
         )
+
+
+class EstimatePublic(BaseModel):
+    """The cost of a job before it is submitted (POST /jobs/estimate)."""
+
+    kind: JobKind
+    simulations: int = Field(description="Simulations the job runs at most (its resolved run size).")
+    budget: int | None = Field(description="Most simulations the job may run (its own, or the server cap).")
+    estimated_s: float = Field(description="simulations / (rate x worker processes), seconds.")
+    rate_descents_per_s: float = Field(
+        description="CE-5 descents per second of one worker process, measured once per API process."
+    )
+    worker_processes: int = Field(description="Worker processes the estimate assumes (TUBES_WORKER_CONCURRENCY).")
+    method: str | None = Field(default=None, description="The tube's method (tube jobs only).")
+    settings: dict[str, Any] = Field(description="The job's resolved settings, every default filled in.")
 
 
 class JobsPublic(BaseModel):

@@ -48,9 +48,7 @@ def raise_problems(title: str, problems: Sequence[Problem]) -> None:
     if not problems:
         return
     details = [
-        InitErrorDetails(
-            type=PydanticCustomError(p.kind, "{message}", {"message": p.message}), loc=p.loc, input=None
-        )
+        InitErrorDetails(type=PydanticCustomError(p.kind, "{message}", {"message": p.message}), loc=p.loc, input=None)
         for p in problems
     ]
     raise ValidationError.from_exception_data(title, details)

@@ -48,8 +48,10 @@ class Capsule(SpecModel):
     mass_kg: Annotated[float, LIMITS["capsule.mass_kg"]] = described(
         "Capsule mass without the deployed canopy (packed canopies are added per stage), kg."
     )
-    inertia_kgm2: Annotated[tuple[Moment, Moment, Moment], Strict(False)] = described(
-        "Principal moments of inertia about the centre of mass [axial, transverse, transverse], kg m2."
+    inertia_kgm2: Annotated[tuple[Moment, ...], Strict(False)] = described(
+        "Principal moments of inertia about the centre of mass [axial, transverse, transverse], kg m2.",
+        min_length=3,
+        max_length=3,
     )
     cg_from_hinge_m: Annotated[float, LIMITS["capsule.cg_from_hinge_m"]] = described(
         "Distance from the hinge to the centre of mass along the axis, m."
@@ -111,9 +113,7 @@ class Stage(SpecModel):
     inflation_time_s: Annotated[float, LIMITS["stages[].inflation_time_s"]] = described(
         "Time to inflate from 0 to the reefed drag area (linear ramp), s.", default=1.0
     )
-    reefed_time_s: Annotated[float, LIMITS["stages[].reefed_time_s"]] = described(
-        "Time held reefed, s.", default=0.0
-    )
+    reefed_time_s: Annotated[float, LIMITS["stages[].reefed_time_s"]] = described("Time held reefed, s.", default=0.0)
     disreef_time_s: Annotated[float, LIMITS["stages[].disreef_time_s"]] = described(
         "Time to open from reefed to full (linear ramp), s.", default=1.0
     )
@@ -240,7 +240,7 @@ class UncertainParameter(SpecModel):
     distribution: Literal["gaussian", "uniform"] = described(
         "gaussian (truncated at the bounds) or uniform on them.", default="gaussian"
     )
-    sigma_value: Annotated[float | None, LIMITS["uncertainty[].sigma"]] = described(
+    sigma_value: Annotated[float, LIMITS["uncertainty[].sigma"]] | None = described(
         "Gaussian standard deviation in `unit` (default half_width / 3).", default=None, alias="sigma"
     )
 
@@ -400,7 +400,9 @@ def case_problems(case: Case) -> list[Problem]:
     first = case.stages[0].trigger
     if first.kind != "time" or first.value != 0.0:
         problems.append(
-            Problem(("stages", 0, "trigger"), "the first stage starts the simulation: use {'kind': 'time', 'value_s': 0}")
+            Problem(
+                ("stages", 0, "trigger"), "the first stage starts the simulation: use {'kind': 'time', 'value_s': 0}"
+            )
         )
     ground, top = case.ground_altitude_m, case.deployment.altitude_m
     if top <= ground:

@@ -120,7 +120,7 @@ class JobSettings(SpecModel):
         for key in ("altitudes_m", "parameters"):
             values = getattr(self, key) or ()
             problems += [
-                Problem((key, j), f"{v!r} appears twice: each may be named once")
+                Problem((key, j), f"{v!r} appears twice: {key} must not repeat a value")
                 for j, v in enumerate(values)
                 if v in values[:j]
             ]
@@ -215,10 +215,13 @@ class SensitivitySettings(ResolvedModel):
 def example_jobs() -> dict[str, tuple[str, dict[str, Any]]]:
     """One example ``job`` object per kind (OpenAPI examples, docs): kind -> (summary, job)."""
     return {
-        JobKind.simulate: ("The nominal descent of CE-5", {}),
-        JobKind.montecarlo: ("Monte Carlo, 500 runs, two altitudes", {"n": 500, "seed": 1, "altitudes_m": [5000, 3000]}),
-        JobKind.sensitivity: ("Sobol' indices, N = 64", {"n": 64, "seed": 2}),
-        JobKind.tube: (
+        JobKind.simulate.value: ("The nominal descent of CE-5", {}),
+        JobKind.montecarlo.value: (
+            "Monte Carlo, 500 runs, two altitudes",
+            {"n": 500, "seed": 1, "altitudes_m": [5000, 3000]},
+        ),
+        JobKind.sensitivity.value: ("Sobol' indices, N = 64", {"n": 64, "seed": 2}),
+        JobKind.tube.value: (
             "A small reachable tube at 3 km",
             {"altitudes_m": [3000], "population": 20, "generations": 10, "n": 200, "seed": 3},
         ),

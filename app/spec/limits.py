@@ -61,6 +61,8 @@ class Limit:
         return f"{value:g}{unit} is outside {self.describe()}: {self.reason}"
 
     def check(self, value: Any) -> Any:
+        if value is None:  # an optional field left out; its type check has already run
+            return value
         if not self.contains(float(value)):
             raise PydanticCustomError("physical_limit", "{message}", {"message": self.problem(float(value))})
         return value
@@ -187,9 +189,7 @@ LIMITS: dict[str, Limit] = {
     "deployment.longitude_deg": Limit(-180.0, 180.0, "deg", "WGS84 longitudes"),
     "deployment.east_offset_m": _OFFSET,
     "deployment.north_offset_m": _OFFSET,
-    "ground_altitude_m": Limit(
-        -500.0, 9000.0, "m", "from the Dead Sea shore (-430 m) to above Everest (8849 m)"
-    ),
+    "ground_altitude_m": Limit(-500.0, 9000.0, "m", "from the Dead Sea shore (-430 m) to above Everest (8849 m)"),
     # -- environment
     "atmosphere.density_scale": Limit(
         0.1,
@@ -211,7 +211,9 @@ LIMITS: dict[str, Limit] = {
     "model.hinge_damping_nms": Limit(0.0, 1e5, "N m s", "a damper, not a brake: 1e5 N m s locks the hinge"),
     "integrator.rtol": Limit(1e-13, 1e-2, "", "between double precision round-off and a useless 1 % error"),
     "integrator.atol_m": Limit(1e-9, 100.0, "m", "between round-off at 10 km and an error of a ring's width"),
-    "integrator.max_step_s": Limit(1e-4, 60.0, "s", "a step cap below 0.1 ms only burns steps; over 60 s misses stages"),
+    "integrator.max_step_s": Limit(
+        1e-4, 60.0, "s", "a step cap below 0.1 ms only burns steps; over 60 s misses stages"
+    ),
     "integrator.max_time_s": Limit(1.0, 86_400.0, "s", "a descent under parachutes lasts minutes, not a day"),
     # -- job settings
     "job.seed": _SEED,

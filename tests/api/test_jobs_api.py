@@ -9,7 +9,7 @@ from typing import Any
 from api_support import AUTH
 from fastapi.testclient import TestClient
 
-from app.schemas.case import CaseSpec
+from app.spec import LIMITS, Spec
 
 
 def post(client: TestClient, kind: str, spec: dict[str, Any], **headers: str) -> Any:
@@ -33,7 +33,7 @@ def test_post_is_202_with_location_and_the_job_is_queued(client: TestClient, ce5
 def test_the_builtin_case_is_a_valid_spec(client: TestClient, ce5: dict[str, Any]) -> None:
     served = client.get("/api/v1/cases/ce5").json()
     assert served == ce5
-    CaseSpec.model_validate(served)  # the HTTP schema accepts exactly what the engine writes
+    Spec.model_validate(served)  # the HTTP schema accepts exactly what the engine writes
     for kind, job in [
         ("simulate", None),
         ("montecarlo", {"n": 10}),
@@ -176,8 +176,8 @@ def test_openapi_has_every_route_and_examples(client: TestClient) -> None:
         assert path in paths, path
     examples = paths["/api/v1/jobs"]["post"]["requestBody"]["content"]["application/json"]["examples"]
     assert set(examples) == {"simulate", "montecarlo", "sensitivity", "tube"}
-    capsule = schema["components"]["schemas"]["CapsuleSpec"]["properties"]["mass_kg"]
-    assert capsule["exclusiveMinimum"] == 0 and "kg" in capsule["description"]
+    capsule = schema["components"]["schemas"]["Capsule"]["properties"]["mass_kg"]
+    assert capsule["minimum"] == LIMITS["capsule.mass_kg"].low and "kg" in capsule["description"]
     assert client.get("/docs").status_code == 200
     for example in examples.values():  # every documented example is accepted as it stands
         assert client.post("/api/v1/jobs", json=example["value"], headers=AUTH).status_code == 202

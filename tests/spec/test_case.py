@@ -49,7 +49,9 @@ def test_every_value_of_the_builtin_case_has_a_source() -> None:
         elif isinstance(x, int | float) and not isinstance(x, bool):
             yield path
 
-    missing = [p for p in leaves({k: v for k, v in d.items() if k not in ("sources", "spec_version")}, "") if not covered(p)]
+    missing = [
+        p for p in leaves({k: v for k, v in d.items() if k not in ("sources", "spec_version")}, "") if not covered(p)
+    ]
     assert not missing, missing
     assert all(len(s) > 20 for s in sources.values())
 

@@ -8,7 +8,7 @@ from fastapi import APIRouter, Request
 from fastapi.concurrency import run_in_threadpool
 
 from app.api.deps import ReaderDep
-from app.schemas.case import CaseSpec
+from app.spec import Case
 
 router = APIRouter(prefix="/cases", tags=["cases"])
 
@@ -19,7 +19,7 @@ def builtin_case(name: str) -> dict[str, Any]:
     return load_case(name).to_dict()
 
 
-@router.get("/ce5", responses={200: {"model": CaseSpec, "description": "The Chang'e-5 case"}})
+@router.get("/ce5", responses={200: {"model": Case, "description": "The Chang'e-5 case"}})
 async def get_ce5(request: Request, _: ReaderDep) -> dict[str, Any]:
     """The built-in Chang'e-5 case: POST it back as `spec` (optionally with `job` settings)."""
     cache: dict[str, Any] = request.app.state.case_cache

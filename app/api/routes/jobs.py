@@ -14,7 +14,8 @@ from fastapi.responses import JSONResponse, PlainTextResponse
 from app.api import formats
 from app.api.deps import ReaderDep, ServiceDep, SettingsDep, StoreDep, WriterDep
 from app.jobs import preflight
-from app.schemas.jobs import JobCreate, JobKind, JobPublic, JobsPublic, JobStatus, Message, ResultFormat
+from app.schemas.jobs import EstimatePublic, JobPublic, JobsPublic, JobStatus, Message, ResultFormat
+from app.spec import JobCreate, JobKind
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 
@@ -54,9 +55,10 @@ def create_job(
     ] = None,
 ) -> JobPublic:
     """Validate a spec completely and queue the job; 202 with Location."""
-    checked = preflight(body.kind.value, body.spec, settings)
+    checked = preflight(body.kind, body.spec, settings)
+    spec = body.spec.model_dump(mode="json", by_alias=True, exclude_unset=True)
     request_hash = hashlib.sha256(
-        json.dumps({"kind": body.kind.value, "spec": checked.spec}, sort_keys=True).encode()
+        json.dumps({"kind": body.kind.value, "spec": spec}, sort_keys=True).encode()
     ).hexdigest()
     record, created = service.submit(
         body.kind.value, checked, owner=owner, idempotency_key=idempotency_key, request_hash=request_hash
@@ -65,6 +67,14 @@ def create_job(
     if not created:
         response.headers["Idempotent-Replayed"] = "true"
     return JobPublic.from_record(record)
+
+
+@router.post("/estimate", responses={**_401})
+def estimate_job(body: JobCreate, settings: SettingsDep, _: ReaderDep) -> EstimatePublic:
+    """What a job would cost (same body as POST /jobs; nothing is queued): simulations, budget, seconds."""
+    from app.preflight import estimate
+
+    return EstimatePublic(**estimate(preflight(body.kind, body.spec, settings), settings.worker_concurrency))
 
 
 @router.get("")
@@ -125,7 +135,7 @@ def get_result(
     record = store.get_job(job_id)
     if record is None:
         raise HTTPException(404, f"no job with id {job_id}")
-    if record.status != "succeeded" or record.result is None:
+    if record.status != JobStatus.succeeded or record.result is None:
         reason = f": {record.error}" if record.error else ""
         raise HTTPException(409, f"job {job_id} is {record.status}{reason}; it has no result")
     filename = f"tubes-{record.kind}-{record.id}"

@@ -1,0 +1,270 @@
+"""Preflight: a request (kind + spec) resolved once, at the edge, into an immutable :class:`ResolvedJob`.
+
+The API and the CLI call :func:`resolve`; it checks everything that does not need a simulation (the
+spec's models, the job's settings against the case, the uncertainty box the job samples, the budget)
+and derives what the job will run: each kind's settings with every default filled in (a tube's
+population and generations after the budget reduction), the budget, and the run size. The API stores
+the resolution with the job (:meth:`ResolvedJob.stored`, in the job record's ``spec`` column); a
+worker reads it back (:meth:`ResolvedJob.from_stored`) and runs it, deriving nothing again.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import time
+from typing import Annotated, Any, Literal
+
+from pydantic import Field, ValidationError
+
+from app.engine.reach.settings import TubeSettings
+from app.spec import (
+    DEFAULT_MONTECARLO_N,
+    DEFAULT_SEED,
+    DEFAULT_SOBOL_N,
+    SPEC_VERSION,
+    Case,
+    CaseError,
+    JobKind,
+    MonteCarloSettings,
+    Problem,
+    ResolvedModel,
+    SensitivitySettings,
+    SimulateSettings,
+    Spec,
+    box_problems,
+    migrate,
+    resolve_altitudes,
+)
+
+JobSettingsOfKind = Annotated[
+    SimulateSettings | MonteCarloSettings | SensitivitySettings | TubeSettings, Field(discriminator="kind")
+]
+
+#: The field a job too large for its budget should shrink.
+_SIZE_FIELD = {JobKind.montecarlo: "n", JobKind.sensitivity: "n", JobKind.tube: "population"}
+
+
+class ResolvedJob(ResolvedModel):
+    """A job ready to run: what to simulate, with which settings, within which budget.
+
+    Attributes
+    ----------
+    spec_version : int
+        Shape of the stored document (``app.spec.migrate``).
+    case : Case
+        The validated case.
+    settings : SimulateSettings | MonteCarloSettings | SensitivitySettings | TubeSettings
+        The kind's settings, every default filled in (``settings.kind`` is the job's kind).
+    budget : int or None
+        Most simulations the job may run (None: no cap, a CLI run without ``--budget``).
+    simulations : int
+        Simulations the job runs at most (the run size the budget was checked against).
+    """
+
+    spec_version: int = SPEC_VERSION
+    case: Case
+    settings: JobSettingsOfKind
+    budget: int | None
+    simulations: int
+
+    @property
+    def kind(self) -> JobKind:
+        """simulate, montecarlo, sensitivity or tube."""
+        return JobKind(self.settings.kind)
+
+    def stored(self) -> dict[str, Any]:
+        """The JSON document stored with the job (what :meth:`from_stored` reads back)."""
+        return self.model_dump(mode="json", by_alias=True)
+
+    @staticmethod
+    def from_stored(data: Any, kind: JobKind | str | None = None, budget: int | None = None) -> ResolvedJob:
+        """Read a stored resolution back, validated (the case once); CaseError if it is not one.
+
+        A job stored before resolutions were (its raw spec: a case with an optional ``job``) is
+        resolved here once, as ``kind`` within ``budget``, the way its worker then did.
+        """
+        if isinstance(data, dict) and "settings" not in data and kind is not None:
+            try:
+                return resolve(kind, Spec.model_validate(data), budget)
+            except ValidationError as exc:
+                raise CaseError.from_validation(exc, ("spec",)) from None
+        if isinstance(data, dict):
+            data = migrate(data)
+        try:
+            return ResolvedJob.model_validate(data)
+        except ValidationError as exc:
+            raise CaseError.from_validation(exc, ("resolved",)) from None
+
+    def summary(self) -> dict[str, Any]:
+        """What a dry run or an estimate reports: kind, run size, budget and the kind's settings."""
+        return {
+            "kind": self.kind.value,
+            "simulations": self.simulations,
+            "budget": self.budget,
+            "settings": self.settings.model_dump(mode="json"),
+        }
+
+
+def resolve(kind: JobKind | str, spec: Spec, max_budget: int | None = None) -> ResolvedJob:
+    """Resolve a validated spec into the job of ``kind``.
+
+    Parameters
+    ----------
+    kind : JobKind or str
+    spec : app.spec.Spec
+        The case and its job settings (validated by the model: limits, unknown fields, cross-field
+        rules, job parameters named in the case).
+    max_budget : int, optional
+        The server's cap on simulations per job (``TUBES_MAX_BUDGET``); None for no cap (the CLI).
+
+    Raises
+    ------
+    CaseError
+        Every problem found, located in the spec (``job.n``, ``job.altitudes_m[0]``,
+        ``uncertainty[7].half_width``, ...); callers prefix ``body.spec`` (API) or ``spec`` (CLI).
+    """
+    kind = JobKind(kind)
+    job = spec.settings()
+    case = spec.case()
+    problems: list[Problem] = []
+    requested = job.budget
+    if max_budget is not None and requested is not None and requested > max_budget:
+        problems.append(
+            Problem(("job", "budget"), f"{requested} simulations is above this server's cap of {max_budget} "
+                    "(TUBES_MAX_BUDGET)")
+        )  # fmt: skip
+    budget = requested if max_budget is None else min(requested or max_budget, max_budget)
+    settings: SimulateSettings | MonteCarloSettings | SensitivitySettings | TubeSettings | None = None
+    try:
+        settings = _settings(kind, case, spec)
+    except CaseError as exc:
+        problems.extend(exc.problems)
+    if settings is not None and not isinstance(settings, SimulateSettings):
+        problems.extend(box_problems(case, settings.parameters))
+    if problems or settings is None:
+        raise CaseError.of(problems)
+    simulations = run_size(settings)
+    if budget is not None and simulations > budget:
+        field = _SIZE_FIELD.get(kind, "budget")
+        cap = "" if requested else " (the server cap, TUBES_MAX_BUDGET)"
+        raise CaseError.of(
+            [Problem(("job", field), f"this {kind.value} job needs about {simulations} simulations, above its "
+                     f"budget of {budget}{cap}")]
+        )  # fmt: skip
+    return ResolvedJob(case=case, settings=settings, budget=budget, simulations=simulations)
+
+
+def run_size(settings: SimulateSettings | MonteCarloSettings | SensitivitySettings | TubeSettings) -> int:
+    """Simulations a job with these settings runs at most (the nominal runs included)."""
+    if isinstance(settings, SimulateSettings):
+        return 1
+    if isinstance(settings, MonteCarloSettings):
+        return settings.n + 1
+    if isinstance(settings, SensitivitySettings):
+        return settings.n * settings.runs_per_base + 1
+    return settings.max_simulations
+
+
+def _settings(
+    kind: JobKind, case: Case, spec: Spec
+) -> SimulateSettings | MonteCarloSettings | SensitivitySettings | TubeSettings:
+    """The kind's settings; CaseError with every problem, located in the spec."""
+    job = spec.settings()
+    if kind is JobKind.tube:
+        try:
+            return TubeSettings.resolve(case, job)
+        except CaseError as exc:
+            raise exc.under(("job",)) from None
+    if kind is JobKind.simulate:
+        return SimulateSettings(altitudes_m=_altitudes(case, job.altitudes_m, ()))
+    if not case.uncertainty:
+        raise CaseError.of([Problem(("uncertainty",), f"a {kind.value} job needs at least one uncertain parameter")])
+    varied = job.parameters or case.parameter_names
+    parameters = tuple(n for n in case.parameter_names if n in varied)  # case order
+    values: dict[str, Any] = {
+        "seed": DEFAULT_SEED if job.seed is None else job.seed,
+        "altitudes_m": _altitudes(case, job.altitudes_m, parameters),
+        "parameters": parameters,
+    }
+    try:
+        if kind is JobKind.montecarlo:
+            n = DEFAULT_MONTECARLO_N if job.n is None else job.n
+            return MonteCarloSettings(n=n, design=job.design, **values)
+        n = DEFAULT_SOBOL_N if job.n is None else job.n
+        return SensitivitySettings(n=n, second_order=job.second_order, **values)
+    except ValidationError as exc:
+        raise CaseError.from_validation(exc, ("job",)) from None
+
+
+def _altitudes(case: Case, altitudes_m: Any, varied: Any) -> tuple[float, ...]:
+    try:
+        return resolve_altitudes(case, altitudes_m, varied)
+    except CaseError as exc:
+        raise exc.under(("job",)) from None
+
+
+# -- cost estimate ---------------------------------------------------------------------------------
+_CALIBRATION_DESCENTS = 32
+_rate_lock = threading.Lock()
+_rate: dict[int, float] = {}
+
+
+def descents_per_s(threads: int) -> float:
+    """CE-5 descents per second of one worker process with ``threads`` numba threads.
+
+    Measured once per process (lazily, then cached): a warm-up run, then 32 dispersed CE-5 descents
+    timed in one batch, as a worker simulates them.
+    """
+    with _rate_lock:
+        if threads not in _rate:
+            _rate[threads] = _calibrate(threads)
+        return _rate[threads]
+
+
+def _calibrate(threads: int) -> float:
+    import numba
+    import numpy as np
+
+    from app.engine import load_case
+    from app.engine.sampling import sample_deviations
+
+    case = load_case("ce5")
+    U = sample_deviations(case.uncertainty, _CALIBRATION_DESCENTS, seed=0)
+    before = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))  # type: ignore[attr-defined]
+    try:
+        case.simulate_batch(np.zeros((1, len(case.uncertainty))), [case.ground_altitude_m])  # compile, warm up
+        start = time.perf_counter()
+        case.simulate_batch(U, [case.ground_altitude_m])
+        elapsed = time.perf_counter() - start
+    finally:
+        numba.set_num_threads(before)
+    return _CALIBRATION_DESCENTS / max(elapsed, 1e-9)
+
+
+def estimate(resolved: ResolvedJob, worker_processes: int | None = None) -> dict[str, Any]:
+    """Cost of a resolved job before it is submitted: run size, budget and expected wall time.
+
+    ``estimated_s`` = simulations / (rate x worker processes), where the rate is this process's
+    measured descents per second with the cores one worker process gets (all cores shared evenly by
+    the worker processes, default one process per core).
+    """
+    cores = os.cpu_count() or 1
+    processes = worker_processes or cores
+    rate = descents_per_s(max(1, cores // processes))
+    out: dict[str, Any] = {
+        "kind": resolved.kind.value,
+        "simulations": resolved.simulations,
+        "budget": resolved.budget,
+        "estimated_s": round(resolved.simulations / (rate * processes), 3),
+        "rate_descents_per_s": round(rate, 2),
+        "worker_processes": processes,
+        "settings": resolved.settings.model_dump(mode="json"),
+    }
+    if resolved.kind is JobKind.tube:
+        out["method"] = _TUBE_METHOD
+    return out
+
+
+_TUBE_METHOD: Literal["moead"] = "moead"
