@@ -142,6 +142,8 @@ def resolve(kind: JobKind | str, spec: Spec, max_budget: int | None = None) -> R
         problems.extend(exc.problems)
     if settings is not None and not isinstance(settings, SimulateSettings):
         problems.extend(box_problems(case, settings.parameters))
+        if not problems:
+            problems.extend(nominal_problems(case))
     if problems or settings is None:
         raise CaseError.of(problems)
     simulations = run_size(settings)
@@ -153,6 +155,26 @@ def resolve(kind: JobKind | str, spec: Spec, max_budget: int | None = None) -> R
                      f"budget of {budget}{cap}")]
         )  # fmt: skip
     return ResolvedJob(case=case, settings=settings, budget=budget, simulations=simulations)
+
+
+def nominal_problems(case: Case) -> list[Problem]:
+    """The nominal descent (u = 0) must land: every sampling job measures from it (one descent).
+
+    A simulate job reports a descent that does not land as its result; Monte Carlo, Sobol and the
+    tube cannot run without the nominal, so they are refused here instead of failing in the worker.
+    """
+    import numpy as np
+
+    run = case.simulate_batch(np.zeros((1, len(case.uncertainty))), [case.ground_altitude_m])
+    if not run.failed[0]:
+        return []
+    reason = ", ".join(run.failure_counts())
+    if reason == "timeout":
+        return [
+            Problem(("integrator", "max_time_s"), f"the nominal descent (u = 0) is still in the air after "
+                    f"{case.integrator.max_time_s:g} s: raise max_time_s")
+        ]  # fmt: skip
+    return [Problem((), f"the nominal descent (u = 0) does not land ({reason}): this case cannot be sampled")]
 
 
 def run_size(settings: SimulateSettings | MonteCarloSettings | SensitivitySettings | TubeSettings) -> int:

@@ -14,6 +14,7 @@ analyses call those, and stand-in maps (``app.engine.reach.LinearMap``) provide 
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Collection, Sequence
 from typing import TYPE_CHECKING, Annotated, Any, Literal, Self
 
@@ -21,7 +22,15 @@ from pydantic import Field, Strict, ValidationError, model_validator
 
 from app.spec.base import SpecModel, described, raise_problems
 from app.spec.errors import CaseError, Problem
-from app.spec.limits import LIMITS, Limit
+from app.spec.limits import (
+    CROSS_FIELD_RULES,
+    DENSEST_MATERIAL_KG_M3,
+    LARGEST_CAPSULE_RADIUS_M,
+    LIMITS,
+    MAX_STEPS_PER_RUN,
+    MIN_HINGE_DAMPING_TIME_S,
+    Limit,
+)
 from app.spec.migrate import SPEC_VERSION, migrate
 from app.spec.parameters import UNCERTAIN_PARAMETERS, UncertainName
 
@@ -62,22 +71,33 @@ class Capsule(SpecModel):
 
     @model_validator(mode="after")
     def _a_rigid_body(self) -> Self:
-        # Principal moments of any rigid body obey the triangle inequality (I1 <= I2 + I3, ...).
-        a, b, c = self.inertia_kgm2
-        for i, (x, y, z) in enumerate(((a, b, c), (b, c, a), (c, a, b))):
-            if x > (y + z) * (1 + 1e-9):
-                raise_problems(
-                    "Capsule",
-                    [Problem(("inertia_kgm2", i), f"{x:g} kg m2 exceeds the sum of the other two moments "
-                             f"({y + z:g}): no rigid body has these principal moments")],
+        moments = self.inertia_kgm2
+        ball_m = (3.0 * self.mass_kg / (4.0 * math.pi * DENSEST_MATERIAL_KG_M3)) ** (1.0 / 3.0)
+        low, high = 0.4 * self.mass_kg * ball_m**2, self.mass_kg * LARGEST_CAPSULE_RADIUS_M**2
+        problems = []
+        for i, x in enumerate(moments):
+            others = sum(moments) - x
+            if not low <= x <= high:
+                problems.append(
+                    Problem(("inertia_kgm2", i), f"{x:g} kg m2 is outside [{low:.3g}, {high:.3g}] kg m2 for a "
+                            f"{self.mass_kg:g} kg capsule: {CROSS_FIELD_RULES['capsule.inertia_kgm2[]']}")
                 )  # fmt: skip
+            elif x > others * (1 + 1e-9):
+                problems.append(
+                    Problem(("inertia_kgm2", i), f"{x:g} kg m2 exceeds the sum of the other two moments "
+                            f"({others:g}): no rigid body has these principal moments")
+                )  # fmt: skip
+        raise_problems("Capsule", problems)
         return self
+
+
+_TRIGGER_KIND = "What deploys the stage: `time` (value_s after the start) or `altitude` (value_m, descending)."
 
 
 class TimeTrigger(SpecModel):
     """Deploy the stage a given time after the start of the recovery sequence."""
 
-    kind: Literal["time"] = described("Trigger by time.")
+    kind: Literal["time"] = described(_TRIGGER_KIND)
     value_s: Annotated[float, LIMITS["stages[].trigger.value_s"]] = described("Seconds after deployment start.")
 
     @property
@@ -89,7 +109,7 @@ class TimeTrigger(SpecModel):
 class AltitudeTrigger(SpecModel):
     """Deploy the stage when descending through an altitude."""
 
-    kind: Literal["altitude"] = described("Trigger by altitude.")
+    kind: Literal["altitude"] = described(_TRIGGER_KIND)
     value_m: Annotated[float, LIMITS["stages[].trigger.value_m"]] = described("Altitude above sea level, m.")
 
     @property
@@ -286,6 +306,16 @@ class IntegratorSettings(SpecModel):
         "Simulation time cap, s (a descent still airborne then is a failed run).", default=3600.0
     )
 
+    @model_validator(mode="after")
+    def _a_run_can_end(self) -> Self:
+        if self.max_time_s / self.max_step_s > MAX_STEPS_PER_RUN:
+            raise_problems(
+                "IntegratorSettings",
+                [Problem(("max_step_s",), f"{self.max_step_s:g} s steps cannot cover max_time_s "
+                         f"{self.max_time_s:g} s: {CROSS_FIELD_RULES['integrator.max_step_s']}")],
+            )  # fmt: skip
+        return self
+
 
 class Case(SpecModel):
     """A complete descent problem: the JSON that ``tubes case ce5`` prints and the API takes as ``spec``."""
@@ -422,6 +452,14 @@ def case_problems(case: Case) -> list[Problem]:
                             f"stage's {last_time:g} s: stages deploy in list order")
                 )  # fmt: skip
             last_time = t.value
+    c = case.model.hinge_damping_nms
+    cap = case.capsule
+    swing_kgm2 = min(cap.inertia_kgm2[1:]) + cap.mass_kg * cap.cg_from_hinge_m**2
+    if c > 0 and swing_kgm2 / c < MIN_HINGE_DAMPING_TIME_S:
+        problems.append(
+            Problem(("model", "hinge_damping_nms"), f"{c:g} N m s stops the swing in {swing_kgm2 / c:.3g} s: "
+                    f"{CROSS_FIELD_RULES['model.hinge_damping_nms']}")
+        )  # fmt: skip
     seen: set[str] = set()
     for i, p in enumerate(case.uncertainty):
         if p.name in seen:

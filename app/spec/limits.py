@@ -50,15 +50,15 @@ class Limit:
         """The interval as text, e.g. ``[1, 20000] kg`` or ``> 0 m``."""
         unit = f" {self.unit}" if self.unit else ""
         if self.high is None:
-            return f"{'>' if self.low_exclusive else '>='} {self.low:g}{unit}"
+            return f"{'>' if self.low_exclusive else '>='} {_number(self.low)}{unit}"
         if self.low is None:
-            return f"<= {self.high:g}{unit}"
-        return f"{'(' if self.low_exclusive else '['}{self.low:g}, {self.high:g}]{unit}"
+            return f"<= {_number(self.high)}{unit}"
+        return f"{'(' if self.low_exclusive else '['}{_number(self.low)}, {_number(self.high)}]{unit}"
 
     def problem(self, value: float) -> str:
         """The message for a value outside the limit."""
         unit = f" {self.unit}" if self.unit else ""
-        return f"{value:g}{unit} is outside {self.describe()}: {self.reason}"
+        return f"{_number(value)}{unit} is outside {self.describe()}: {self.reason}"
 
     def check(self, value: Any) -> Any:
         if value is None:  # an optional field left out; its type check has already run
@@ -79,6 +79,11 @@ class Limit:
         if self.high is not None:
             out["maximum"] = self.high
         return out
+
+
+def _number(x: float | None) -> str:
+    # Integers (counts, seeds) exactly; measurements in %g.
+    return str(x) if isinstance(x, int) else f"{x:g}"
 
 
 ALTITUDE = Limit(
@@ -119,8 +124,9 @@ LIMITS: dict[str, Limit] = {
         1.0,
         20_000.0,
         "kg",
-        "under 1 kg nothing is a reentry capsule (Stardust's was 46 kg) and the hinge equations lose "
-        "their conditioning; 20 t is twice the heaviest capsule landed under parachutes (Orion, about 9 t)",
+        "under 1 kg nothing is a reentry capsule (Hayabusa's, among the smallest, was about 17 kg) and the "
+        "hinge equations lose their conditioning; 20 t is twice the heaviest capsule landed under "
+        "parachutes (Orion, about 9 t)",
     ),
     "capsule.inertia_kgm2[]": Limit(
         1e-3,
@@ -154,10 +160,11 @@ LIMITS: dict[str, Limit] = {
     "stages[].reefed_time_s": Limit(0.0, 600.0, "s", "reefing lines are cut within seconds to a minute"),
     "stages[].disreef_time_s": _RAMP_TIME,
     "stages[].canopy_mass_kg": Limit(
-        0.01,
+        0.1,
         1e6,
         "kg",
-        "the canopy body's mass and inertia enter the 9x9 system and must not vanish; the top keeps the "
+        "the canopy body's mass and inertia enter the 9x9 system and must not vanish (a pilot chute weighs "
+        "about 0.1 kg; lighter canopies make the step size collapse); the top keeps the "
         "analytic pendulum check (a canopy 1000 times the capsule) expressible, real canopies weigh 1 to "
         "300 kg",
     ),
@@ -208,7 +215,13 @@ LIMITS: dict[str, Limit] = {
         0.0, 1e6, "", "the Gaussian's standard deviation must be positive", low_exclusive=True
     ),
     # -- physics switches and integrator
-    "model.hinge_damping_nms": Limit(0.0, 1e5, "N m s", "a damper, not a brake: 1e5 N m s locks the hinge"),
+    "model.hinge_damping_nms": Limit(
+        0.0,
+        1000.0,
+        "N m s",
+        "CE-5 uses 20; beyond 1000 N m s the hinge is nearly rigid, which the hinged model does not "
+        "represent, and the step size collapses (3000 N m s costs 20 times the CE-5 steps)",
+    ),
     "integrator.rtol": Limit(1e-13, 1e-2, "", "between double precision round-off and a useless 1 % error"),
     "integrator.atol_m": Limit(1e-9, 100.0, "m", "between round-off at 10 km and an error of a ring's width"),
     "integrator.max_step_s": Limit(
@@ -239,6 +252,51 @@ LIMITS: dict[str, Limit] = {
     "job.n@montecarlo": Limit(1, 10_000_000, "runs", "a Monte Carlo job needs at least one sampled run"),
     "job.n@sensitivity": Limit(2, 1_048_576, "", "Sobol' base count N: a power of two, from 2 to 2^20"),
     "job.n@tube": Limit(0, 200_000, "runs", "the tube's Monte Carlo check (0 skips it)"),
+}
+
+
+#: Densest material a capsule could be made of (tungsten, 19,300 kg/m3): no body of mass m has a
+#: principal moment below that of a tungsten ball of mass m, 0.4 m r^2.
+DENSEST_MATERIAL_KG_M3 = 19_300.0
+#: Largest capsule radius (Orion's heat shield is 5.0 m across): a principal moment of a body that
+#: fits in this radius is at most m r^2.
+LARGEST_CAPSULE_RADIUS_M = 2.5
+#: Shortest time in which the hinge damper may stop the capsule's swing, (I + m l^2) / c: a faster
+#: damper is a rigid joint, which the hinged model does not represent, and the step size collapses.
+MIN_HINGE_DAMPING_TIME_S = 0.05
+#: Most steps one descent may need at the step cap: the integrator stops a run after 2,000,000 steps
+#: (app.engine.integrate), so max_time_s / max_step_s beyond it can never be flown to the end.
+MAX_STEPS_PER_RUN = 2_000_000
+
+#: Every rule that bounds one field by others, by the path it is reported at, with its reason.
+CROSS_FIELD_RULES: dict[str, str] = {
+    "capsule.inertia_kgm2[]": (
+        "each moment between that of a tungsten ball of the capsule's mass (0.4 m r^2) and m (2.5 m)^2, "
+        "and no moment above the sum of the other two (a rigid body)"
+    ),
+    "model.hinge_damping_nms": (
+        f"(I_transverse + m cg_from_hinge^2) / c >= {MIN_HINGE_DAMPING_TIME_S} s: the damper may not stop "
+        "the swing faster (a rigid joint is not a hinge)"
+    ),
+    "integrator.max_step_s": f"max_time_s / max_step_s <= {MAX_STEPS_PER_RUN} (the integrator's step cap)",
+    "stages[0].trigger": "the first stage is triggered at time 0 (it starts the simulation)",
+    "stages[].trigger.value_s": "time triggers do not decrease along the stage list",
+    "stages[].trigger.value_m": "ground < altitude trigger < deployment altitude",
+    "stages[].reefed_drag_area_m2": "reefed <= full drag area",
+    "deployment.altitude_m": "above the ground",
+    "wind.altitudes_m[]": "strictly increasing; speed_mps and direction_from_deg of the same length",
+    "uncertainty[].name": "each parameter listed once; its unit is the registry's",
+    "uncertainty[].half_width": (
+        "for a job that varies it, every value the box reaches stays within the limit of what it "
+        "perturbs (angles: half width <= 180 deg; percentages <= 100 %; the lowest deployment above the "
+        "ground)"
+    ),
+    "integrator.max_time_s": (
+        "montecarlo, sensitivity and tube jobs: the nominal descent (u = 0) lands within max_time_s (it is "
+        "flown once when the job is submitted)"
+    ),
+    "job.parameters[]": "names from the case's uncertainty list, each once",
+    "job.altitudes_m[]": "ground <= h < lowest deployment, each once",
 }
 
 
