@@ -43,11 +43,12 @@ from app.spec.jobs import (
     Spec,
     example_jobs,
 )
-from app.spec.limits import LIMITS, Limit
+from app.spec.limits import CROSS_FIELD_RULES, LIMITS, Limit
 from app.spec.migrate import SPEC_VERSION, migrate
 from app.spec.parameters import PAPER_PARAMETERS, PARAMETER_NAMES, UNCERTAIN_PARAMETERS, UncertainDef, UncertainName
 
 __all__ = [
+    "CROSS_FIELD_RULES",
     "DEFAULT_MONTECARLO_N",
     "DEFAULT_SEED",
     "DEFAULT_SOBOL_N",

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationError
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, Strict, ValidationError
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from app.spec.errors import Problem
@@ -35,9 +35,31 @@ def tuple_of(item: Any) -> Any:
     return Annotated[tuple[item, ...], Strict(False)]
 
 
-def described(description: str, **kwargs: Any) -> Any:
-    """``Field`` with its description first (every spec field has one)."""
-    return Field(description=description, **kwargs)
+def described(description: str, *, min_length: int | None = None, **kwargs: Any) -> Any:
+    """``Field`` with its description first (every spec field has one).
+
+    ``min_length`` is checked on the raw list, before its items: pydantic's own check counts only the
+    items that validated, and would add "too short" to every bad item's problem.
+    """
+    if min_length is not None:
+        extra = dict(kwargs.pop("json_schema_extra", None) or {})
+        kwargs["json_schema_extra"] = {**extra, "minItems": min_length}
+        kwargs["min_length"] = None
+    field: Any = Field(description=description, **kwargs)
+    if min_length is not None:
+        field.metadata.append(BeforeValidator(_at_least(min_length)))
+    return field
+
+
+def _at_least(n: int) -> Any:
+    def check(value: Any) -> Any:
+        if isinstance(value, list | tuple) and len(value) < n:
+            raise PydanticCustomError(
+                "too_short", "must have at least {n} item(s), got {got}", {"n": n, "got": len(value)}
+            )
+        return value
+
+    return check
 
 
 def raise_problems(title: str, problems: Sequence[Problem]) -> None:

@@ -18,7 +18,8 @@ import math
 from collections.abc import Collection, Sequence
 from typing import TYPE_CHECKING, Annotated, Any, Literal, Self
 
-from pydantic import Field, Strict, ValidationError, model_validator
+from pydantic import Field, ModelWrapValidatorHandler, Strict, ValidationError, field_validator, model_validator
+from pydantic_core import PydanticCustomError
 
 from app.spec.base import SpecModel, described, raise_problems
 from app.spec.errors import CaseError, Problem
@@ -59,8 +60,7 @@ class Capsule(SpecModel):
     )
     inertia_kgm2: Annotated[tuple[Moment, ...], Strict(False)] = described(
         "Principal moments of inertia about the centre of mass [axial, transverse, transverse], kg m2.",
-        min_length=3,
-        max_length=3,
+        json_schema_extra={"minItems": 3, "maxItems": 3},
     )
     cg_from_hinge_m: Annotated[float, LIMITS["capsule.cg_from_hinge_m"]] = described(
         "Distance from the hinge to the centre of mass along the axis, m."
@@ -68,6 +68,18 @@ class Capsule(SpecModel):
     drag_area_m2: Annotated[float, LIMITS["capsule.drag_area_m2"]] = described(
         "Capsule drag area CdS, m2 (0 neglects capsule aerodynamics, paper assumption 4).", default=0.0
     )
+
+    @field_validator("inertia_kgm2", mode="before")
+    @classmethod
+    def _three_moments(cls, value: Any) -> Any:
+        # Checked before the items, so that a short list is one problem, not one per missing item.
+        if isinstance(value, list | tuple) and len(value) != 3:
+            raise PydanticCustomError(
+                "three_moments",
+                "must list 3 principal moments [axial, transverse, transverse], got {n}",
+                {"n": len(value)},
+            )
+        return value
 
     @model_validator(mode="after")
     def _a_rigid_body(self) -> Self:
@@ -365,10 +377,14 @@ class Case(SpecModel):
             }
         return data
 
-    @model_validator(mode="after")
-    def _whole_case_rules(self) -> Self:
-        raise_problems("Case", case_problems(self))
-        return self
+    @model_validator(mode="wrap")
+    @classmethod
+    def _whole_case_rules(cls, data: Any, handler: ModelWrapValidatorHandler[Self]) -> Self:
+        if isinstance(data, cls):
+            return data  # frozen and validated when it was built: nothing to check again
+        case = handler(data)
+        raise_problems("Case", case_problems(case))
+        return case
 
     # -- what the numeric code reads -------------------------------------------------------------
     @property

@@ -193,7 +193,7 @@ LIMITS: dict[str, Limit] = {
     ),
     "deployment.heading_deg": _DEGREES,
     "deployment.latitude_deg": Limit(-89.0, 89.0, "deg", "the local east-north frame degenerates at the poles"),
-    "deployment.longitude_deg": Limit(-180.0, 180.0, "deg", "WGS84 longitudes"),
+    "deployment.longitude_deg": Limit(-180.0, 180.0, "deg", "WGS84 longitudes, east positive, one turn"),
     "deployment.east_offset_m": _OFFSET,
     "deployment.north_offset_m": _OFFSET,
     "ground_altitude_m": Limit(-500.0, 9000.0, "m", "from the Dead Sea shore (-430 m) to above Everest (8849 m)"),

@@ -112,3 +112,74 @@ def test_a_run_that_does_not_land_is_failed_not_a_landing_point() -> None:
     assert np.isnan(r.east_m[:, 1]).all()
     assert np.isfinite(r.east_m[:, 0]).all()  # crossings before the failure are still true
     assert r.failure_counts() == {"timeout": 2}
+
+
+def problems_of(d: dict[str, Any]) -> dict[str, str]:
+    with pytest.raises(CaseError) as err:
+        Case.from_dict(d)
+    return {p.field: p.message for p in err.value.problems}
+
+
+def test_every_problem_is_reported_at_once_with_the_limit() -> None:
+    d = ce5()
+    d["capsule"]["inertia_kgm2"] = [5e-324, 5e-324, 5e-324]
+    d["capsule"]["drag_area_m2"] = 5e-324  # within [0, 1000]: a vanishing capsule drag area is physical
+    d["stages"][1]["riser_length_m"] = 5e-324
+    d["wind"]["foo"] = 1
+    found = problems_of(d)
+    assert set(found) == {
+        "capsule.inertia_kgm2[0]", "capsule.inertia_kgm2[1]", "capsule.inertia_kgm2[2]",
+        "stages[1].riser_length_m", "wind.foo",
+    }  # fmt: skip
+    assert "outside [0.001, 1e+06] kg m2" in found["capsule.inertia_kgm2[0]"]
+    assert "outside [0.1, 500] m" in found["stages[1].riser_length_m"]
+    d = ce5()
+    d["capsule"]["mass_kg"] = 1e-320
+    assert "outside [1, 20000] kg" in problems_of(d)["capsule.mass_kg"]
+
+
+def test_whole_case_rules_are_all_reported() -> None:
+    d = ce5()
+    d["deployment"]["altitude_m"] = 900.0
+    d["stages"][1]["trigger"] = {"kind": "altitude", "value_m": 20_000.0}
+    d["uncertainty"][1]["name"] = "wind_direction_deg"
+    d["uncertainty"][1]["unit"] = "deg"
+    found = problems_of(d)
+    assert {"deployment.altitude_m", "stages[1].trigger.value_m", "uncertainty[1].name"} <= set(found)
+    # A rule between fields runs once its fields are valid: a broken wind table is reported on its own.
+    wind = {**d["wind"], "speed_mps": d["wind"]["speed_mps"][:-1]}
+    assert "wind.speed_mps" in problems_of({**ce5(), "wind": wind})
+
+
+def test_rigid_body_damper_and_step_cap_rules() -> None:
+    d = ce5()
+    d["capsule"]["inertia_kgm2"] = [1e-3, 38.0, 38.0]  # a needle of 298 kg: thinner than a tungsten ball
+    assert "tungsten" in problems_of(d)["capsule.inertia_kgm2[0]"]
+    d = ce5()
+    d["capsule"].update(mass_kg=1.0, inertia_kgm2=[1e-3, 1e-3, 1e-3])
+    assert "stops the swing" in problems_of(d)["model.hinge_damping_nms"]
+    d = ce5()
+    d["integrator"]["max_step_s"] = 1e-4  # 3600 s in 0.1 ms steps: 36 million steps
+    assert "step cap" in problems_of(d)["integrator.max_step_s"]
+
+
+def test_a_document_without_a_version_is_version_one_and_a_newer_one_is_refused() -> None:
+    d = ce5()
+    d.pop("spec_version")
+    assert load_case(d).spec_version == 1 and load_case(d) == load_case("ce5")
+    assert "spec_version" in problems_of({**ce5(), "spec_version": 99})
+
+
+def test_the_engine_reads_tuples_and_the_effective_values() -> None:
+    case = load_case("ce5")
+    assert isinstance(case.stages, tuple) and isinstance(case.wind.altitudes_m, tuple)
+    assert isinstance(case.capsule.inertia_kgm2, tuple) and len(case.capsule.inertia_kgm2) == 3
+    assert case.stages[0].trigger.kind == "time" and case.stages[0].trigger.value == 0.0
+    assert case.uncertainty[0].sigma == case.uncertainty[0].half_width / 3.0
+    d = ce5()
+    del d["stages"][1]["reefed_drag_area_m2"], d["stages"][1]["name"], d["uncertainty"][0]["unit"]
+    again = Case.from_dict(d)
+    assert again.stages[1].reefed_drag_area_m2 == again.stages[1].drag_area_m2  # no reefing by default
+    assert again.stages[1].name == "stage1" and again.uncertainty[0].unit == "deg"
+    with pytest.raises(ValueError):
+        case.capsule.mass_kg = 1.0  # type: ignore[misc]  # frozen
