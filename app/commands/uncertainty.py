@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 from rich.console import Console
@@ -13,10 +13,32 @@ from app.commands.progress import progress_bar
 from app.commands.spec_input import DryRunOpt, OutOpt, SeedOpt, SpecArg, dry_run, refuse, resolve_spec
 from app.spec import CaseError, JobKind, MonteCarloSettings, SensitivitySettings
 
+if TYPE_CHECKING:
+    from app.preflight import ResolvedJob
+
 AltOpt = Annotated[
     list[float] | None,
     typer.Option("--altitude", "-a", help="Altitude to record, m above sea level; repeatable; ground added."),
 ]
+
+
+SobolBaseOpt = Annotated[int | None, typer.Option("-n", help="Sobol' base count N, power of two (default 1024).")]
+SecondOrderOpt = Annotated[
+    bool | None, typer.Option("--second-order/--no-second-order", help="Also estimate S2 (2N (k + 1) runs).")
+]
+
+
+def _resolved(console: Console, kind: JobKind, spec: str, dry: bool, **flags: Any) -> ResolvedJob | None:
+    """The command's resolved job; None after a dry run printed it; exit 2 naming every problem."""
+    try:
+        job = resolve_spec(kind, spec, **flags)
+    except CaseError as exc:
+        raise refuse(console, exc) from None
+    if dry:
+        # The whole run happens in this process, with all its cores: one "worker process".
+        dry_run(job, 1)
+        return None
+    return job
 
 
 def montecarlo(
@@ -33,16 +55,22 @@ def montecarlo(
     from app.engine.plots_uncertainty import plot_montecarlo
 
     console = Console(stderr=True)
+    job = _resolved(console, JobKind.montecarlo, spec, dry, n=n, seed=seed, altitudes_m=altitude, design=design)
+    if job is None:
+        return
     try:
-        job = resolve_spec(JobKind.montecarlo, spec, n=n, seed=seed, altitudes_m=altitude, design=design)
-        if dry:
-            dry_run(job, 1)
-            return
-        case, s = job.case, job.settings
-        assert isinstance(s, MonteCarloSettings)
+        case, mc = job.case, job.settings
+        assert isinstance(mc, MonteCarloSettings)
         with progress_bar(console, "montecarlo") as update:
             res = run_montecarlo(
-                case, s.n, s.altitudes_m, s.seed, update, design=s.design, parameters=s.parameters, budget=job.budget
+                case,
+                mc.n,
+                mc.altitudes_m,
+                mc.seed,
+                update,
+                design=mc.design,
+                parameters=mc.parameters,
+                budget=job.budget,
             )
         geojson = res.to_geojson(case)
     except CaseError as exc:
@@ -74,10 +102,10 @@ def montecarlo(
 def sensitivity(
     spec: SpecArg,
     out: OutOpt,
-    n: Annotated[int | None, typer.Option("-n", help="Sobol' base count N, power of two (default 1024).")] = None,
+    n: SobolBaseOpt = None,
     seed: SeedOpt = None,
     altitude: AltOpt = None,
-    second_order: Annotated[bool | None, typer.Option(help="Also estimate S2 (2N (k + 1) runs).")] = None,
+    second_order: SecondOrderOpt = None,
     dry: DryRunOpt = False,
 ) -> None:
     """Sobol' S1/ST of the landing distance and displacements -> sobol.json, sobol.png, sobol_map.png."""
@@ -85,11 +113,11 @@ def sensitivity(
     from app.engine.sensitivity import LANDING_OUTPUT, run_sobol
 
     console = Console(stderr=True)
+    flags = {"n": n, "seed": seed, "altitudes_m": altitude, "second_order": second_order}
+    job = _resolved(console, JobKind.sensitivity, spec, dry, **flags)
+    if job is None:
+        return
     try:
-        job = resolve_spec(JobKind.sensitivity, spec, n=n, seed=seed, altitudes_m=altitude, second_order=second_order)
-        if dry:
-            dry_run(job, 1)
-            return
         s = job.settings
         assert isinstance(s, SensitivitySettings)
         with progress_bar(console, "sobol") as update:

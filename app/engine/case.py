@@ -12,38 +12,10 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from app.spec import (
-    AltitudeTrigger,
-    Capsule,
-    Case,
-    CaseError,
-    Deployment,
-    IntegratorSettings,
-    ModelSwitches,
-    Stage,
-    StandardAtmosphere,
-    TimeTrigger,
-    UncertainParameter,
-    Wind,
-)
+from app.spec import Case, CaseError, UncertainParameter
 
-__all__ = [
-    "AltitudeTrigger",
-    "Capsule",
-    "Case",
-    "CaseError",
-    "Deployment",
-    "IntegratorSettings",
-    "ModelSwitches",
-    "Stage",
-    "StandardAtmosphere",
-    "TimeTrigger",
-    "UncertainParameter",
-    "Wind",
-    "builtin_case_path",
-    "load_case",
-    "read_json",
-]
+# The parts of a Case (Capsule, Stage, Wind, ...) are in app.spec.
+__all__ = ["Case", "CaseError", "UncertainParameter", "builtin_case_path", "load_case", "read_json"]
 
 
 def builtin_case_path(name: str) -> Path:

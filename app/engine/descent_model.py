@@ -9,10 +9,13 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from app.engine.simulation import BatchResult
 
 FloatArray = NDArray[np.float64]
 #: A progress callback: fraction done 0..1 and a stage name.
@@ -40,22 +43,6 @@ class DeploymentLike(Protocol):
     def altitude_m(self) -> float: ...
 
 
-class BatchLike(Protocol):
-    """Crossings of a batch: (N, A) arrays east/north (m) and time (s), NaN where not crossed; failed (N,)."""
-
-    @property
-    def east_m(self) -> FloatArray: ...
-
-    @property
-    def north_m(self) -> FloatArray: ...
-
-    @property
-    def time_s(self) -> FloatArray: ...
-
-    @property
-    def failed(self) -> NDArray[np.bool_]: ...
-
-
 class DescentModel(Protocol):
     """A map from deviation rows U (N, k) to crossings of altitudes, plus what frames the problem.
 
@@ -78,8 +65,9 @@ class DescentModel(Protocol):
     @property
     def deployment(self) -> DeploymentLike: ...
 
-    def simulate_batch(self, U: FloatArray, altitudes_m: Sequence[float]) -> BatchLike:
-        """Crossings of every altitude for every row of U."""
+    def simulate_batch(self, U: FloatArray, altitudes_m: Sequence[float]) -> BatchResult:
+        """Crossings of every altitude for every row of U: (N, A) ``east_m``, ``north_m`` (m) and
+        ``time_s`` (s), NaN where not crossed, and ``failed`` (N,)."""
         ...
 
     def nominal_track(self) -> tuple[FloatArray, FloatArray, FloatArray]:

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Annotated, Any
+from typing import Annotated, Any, TypeVar
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, Strict, ValidationError
 from pydantic_core import InitErrorDetails, PydanticCustomError
 
-from app.spec.errors import Problem
+from app.spec.errors import Loc, Problem
 
 
 class SpecModel(BaseModel):
@@ -60,6 +60,16 @@ def _at_least(n: int) -> Any:
         return value
 
     return check
+
+
+M = TypeVar("M", bound=BaseModel)
+
+
+def require(model: M, ok: bool, loc: Loc, message: str) -> M:
+    """``model`` when ``ok``; else one problem at ``loc`` (relative to the model), raised from a validator."""
+    if not ok:
+        raise_problems(type(model).__name__, [Problem(loc, message)])
+    return model
 
 
 def raise_problems(title: str, problems: Sequence[Problem]) -> None:

@@ -16,12 +16,12 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Collection, Sequence
-from typing import TYPE_CHECKING, Annotated, Any, Literal, Self
+from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Literal, Self
 
 from pydantic import Field, ModelWrapValidatorHandler, Strict, ValidationError, field_validator, model_validator
 from pydantic_core import PydanticCustomError
 
-from app.spec.base import SpecModel, described, raise_problems
+from app.spec.base import SpecModel, described, raise_problems, require
 from app.spec.errors import CaseError, Problem
 from app.spec.limits import (
     CROSS_FIELD_RULES,
@@ -106,28 +106,29 @@ class Capsule(SpecModel):
 _TRIGGER_KIND = "What deploys the stage: `time` (value_s after the start) or `altitude` (value_m, descending)."
 
 
-class TimeTrigger(SpecModel):
+class _Trigger(SpecModel):
+    _value_field: ClassVar[str]
+
+    @property
+    def value(self) -> float:
+        """The trigger value the engine reads: seconds after the start, or metres above sea level."""
+        return float(getattr(self, self._value_field))
+
+
+class TimeTrigger(_Trigger):
     """Deploy the stage a given time after the start of the recovery sequence."""
 
+    _value_field: ClassVar[str] = "value_s"
     kind: Literal["time"] = described(_TRIGGER_KIND)
     value_s: Annotated[float, LIMITS["stages[].trigger.value_s"]] = described("Seconds after deployment start.")
 
-    @property
-    def value(self) -> float:
-        """The trigger value in the engine's terms (seconds)."""
-        return self.value_s
 
-
-class AltitudeTrigger(SpecModel):
+class AltitudeTrigger(_Trigger):
     """Deploy the stage when descending through an altitude."""
 
+    _value_field: ClassVar[str] = "value_m"
     kind: Literal["altitude"] = described(_TRIGGER_KIND)
     value_m: Annotated[float, LIMITS["stages[].trigger.value_m"]] = described("Altitude above sea level, m.")
-
-    @property
-    def value(self) -> float:
-        """The trigger value in the engine's terms (metres above sea level)."""
-        return self.value_m
 
 
 Trigger = Annotated[TimeTrigger | AltitudeTrigger, Field(discriminator="kind")]
@@ -152,11 +153,11 @@ class Stage(SpecModel):
     canopy_mass_kg: Annotated[float, LIMITS["stages[].canopy_mass_kg"]] = described(
         "Canopy, lines and risers mass (carried packed in the capsule before deployment), kg."
     )
-    riser_length_m: Annotated[float, LIMITS["stages[].riser_length_m"]] = described(
-        "Hinge to canopy centre (pressure centre and centre of the added mass), m."
-    )
     porosity: Annotated[float, LIMITS["stages[].porosity"]] = described(
         "Geometric porosity (0..1); sets the added-mass coefficient.", default=0.1
+    )
+    riser_length_m: Annotated[float, LIMITS["stages[].riser_length_m"]] = described(
+        "Hinge to canopy centre (pressure centre and centre of the added mass), m."
     )
     pitch_damping_cmq: Annotated[float, LIMITS["stages[].pitch_damping_cmq"]] = described(
         "Aerodynamic pitch damping derivative Cmq (negative damps), per rad.", default=-0.5
@@ -178,13 +179,11 @@ class Stage(SpecModel):
 
     @model_validator(mode="after")
     def _reefed_not_above_full(self) -> Self:
-        if self.reefed_drag_area_m2 > self.drag_area_m2:
-            raise_problems(
-                "Stage",
-                [Problem(("reefed_drag_area_m2",), f"{self.reefed_drag_area_m2:g} m2 exceeds the full drag "
-                         f"area drag_area_m2 ({self.drag_area_m2:g} m2): reefing makes a canopy smaller")],
-            )  # fmt: skip
-        return self
+        reefed, full = self.reefed_drag_area_m2, self.drag_area_m2
+        return require(
+            self, reefed <= full, ("reefed_drag_area_m2",),
+            f"{reefed:g} m2 exceeds the full drag area drag_area_m2 ({full:g} m2): reefing makes a canopy smaller",
+        )  # fmt: skip
 
 
 class Deployment(SpecModel):
@@ -291,11 +290,7 @@ class UncertainParameter(SpecModel):
     @model_validator(mode="after")
     def _unit_matches(self) -> Self:
         want = UNCERTAIN_PARAMETERS[self.name].unit
-        if self.unit != want:
-            raise_problems(
-                "UncertainParameter", [Problem(("unit",), f"{self.name} is measured in {want!r}, got {self.unit!r}")]
-            )
-        return self
+        return require(self, self.unit == want, ("unit",), f"{self.name} is measured in {want!r}, got {self.unit!r}")
 
 
 class ModelSwitches(SpecModel):
@@ -320,13 +315,11 @@ class IntegratorSettings(SpecModel):
 
     @model_validator(mode="after")
     def _a_run_can_end(self) -> Self:
-        if self.max_time_s / self.max_step_s > MAX_STEPS_PER_RUN:
-            raise_problems(
-                "IntegratorSettings",
-                [Problem(("max_step_s",), f"{self.max_step_s:g} s steps cannot cover max_time_s "
-                         f"{self.max_time_s:g} s: {CROSS_FIELD_RULES['integrator.max_step_s']}")],
-            )  # fmt: skip
-        return self
+        step, time = self.max_step_s, self.max_time_s
+        return require(
+            self, time / step <= MAX_STEPS_PER_RUN, ("max_step_s",),
+            f"{step:g} s steps cannot cover max_time_s {time:g} s: {CROSS_FIELD_RULES['integrator.max_step_s']}",
+        )  # fmt: skip
 
 
 class Case(SpecModel):

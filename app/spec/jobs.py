@@ -15,7 +15,7 @@ from typing import Annotated, Any, Literal, Self
 
 from pydantic import Field, Strict, model_validator
 
-from app.spec.base import ResolvedModel, SpecModel, described, raise_problems
+from app.spec.base import ResolvedModel, SpecModel, described, raise_problems, require
 from app.spec.case import Case
 from app.spec.errors import Problem
 from app.spec.limits import LIMITS
@@ -59,6 +59,16 @@ class SobolSelection(SpecModel):
     )
 
 
+_ALTITUDES = (
+    "Altitudes to report, m above sea level (montecarlo, sensitivity, tube; simulate prints crossings). Each must "
+    "satisfy ground <= h < lowest deployment; default: the paper's 9, 7, 5, 3, 1 km within that."
+)
+_PARAMETERS = (
+    "Uncertain parameters to vary, names from the case's uncertainty list (montecarlo, sensitivity: default all; "
+    "tube: default the paper's six that the case has)."
+)
+
+
 class JobSettings(SpecModel):
     """The optional ``job`` object of a spec; every field is optional (the service fills defaults)."""
 
@@ -66,11 +76,7 @@ class JobSettings(SpecModel):
         f"Random seed (all kinds; default {DEFAULT_SEED}): same spec + same seed = same result.", default=None
     )
     altitudes_m: Annotated[tuple[JobAltitude, ...], Strict(False)] | None = described(
-        "Altitudes to report, m above sea level (montecarlo, sensitivity, tube; simulate prints crossings). "
-        "Each must satisfy ground <= h < lowest deployment; default: the paper's 9, 7, 5, 3, 1 km within that.",
-        default=None,
-        min_length=1,
-        max_length=50,
+        _ALTITUDES, default=None, min_length=1, max_length=50
     )
     n: Annotated[int, LIMITS["job.n"]] | None = described(
         f"montecarlo: runs, >= 1 (default {DEFAULT_MONTECARLO_N}); sensitivity: Sobol' base count, a power of "
@@ -88,11 +94,7 @@ class JobSettings(SpecModel):
         f"tube: MOEA/D generations per subproblem (default {PAPER_GENERATIONS}, the paper's).", default=None
     )
     parameters: Annotated[tuple[ParameterName, ...], Strict(False)] | None = described(
-        "Uncertain parameters to vary, names from the case's uncertainty list (montecarlo, sensitivity: "
-        "default all; tube: default the paper's six that the case has).",
-        default=None,
-        min_length=1,
-        max_length=len(PARAMETER_NAMES),
+        _PARAMETERS, default=None, min_length=1, max_length=len(PARAMETER_NAMES)
     )
     initial: InitialPopulation | None = described(
         "tube: initial populations, uniform in the box (random, the paper's) or seeded with the box's corners "
@@ -174,36 +176,35 @@ class SimulateSettings(ResolvedModel):
     altitudes_m: tuple[float, ...] = described("Altitudes whose crossings are reported, highest first, m.")
 
 
-class MonteCarloSettings(ResolvedModel):
+class _Sampling(ResolvedModel):
+    """What a job that samples the box (Monte Carlo, Sobol') is told besides its size."""
+
+    seed: int = described("Random seed.")
+    altitudes_m: tuple[float, ...] = described("Altitudes recorded, highest first, m (the ground is added).")
+    parameters: tuple[str, ...] = described("Parameters sampled, in case order (the others stay nominal).")
+
+
+class MonteCarloSettings(_Sampling):
     """Monte Carlo target shooting."""
 
     kind: Literal["montecarlo"] = "montecarlo"
     n: Annotated[int, LIMITS["job.n@montecarlo"]] = described("Sampled runs (the nominal run is added).")
-    seed: int = described("Random seed.")
-    altitudes_m: tuple[float, ...] = described("Recorded altitudes, highest first, m (the ground is added).")
-    parameters: tuple[str, ...] = described("Parameters sampled, in case order (the others stay nominal).")
     design: MontecarloDesign = described("Sample design.")
 
 
-class SensitivitySettings(ResolvedModel):
+class SensitivitySettings(_Sampling):
     """Sobol' indices."""
 
     kind: Literal["sensitivity"] = "sensitivity"
     n: Annotated[int, LIMITS["job.n@sensitivity"]] = described("Sobol' base count N, a power of two.")
-    seed: int = described("Random seed.")
-    altitudes_m: tuple[float, ...] = described("Altitudes of the east/north outputs, highest first, m.")
-    parameters: tuple[str, ...] = described("Parameters analysed, in case order.")
     second_order: bool = described("Also estimate S2.")
 
     @model_validator(mode="after")
     def _power_of_two(self) -> Self:
-        if self.n & (self.n - 1):
-            lower = 1 << (self.n.bit_length() - 1)
-            raise_problems(
-                "SensitivitySettings",
-                [Problem(("n",), f"{self.n} must be a power of two for Sobol' sampling (e.g. {lower} or {2 * lower})")],
-            )
-        return self
+        n, lower = self.n, 1 << (self.n.bit_length() - 1)
+        return require(
+            self, n == lower, ("n",), f"{n} must be a power of two for Sobol' sampling (e.g. {lower} or {2 * lower})"
+        )
 
     @property
     def runs_per_base(self) -> int:

@@ -8,9 +8,11 @@ deviations (that is where a new parameter's physics goes).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+import re
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
+
+from app.spec.limits import LIMITS
 
 Deviation = Literal["add", "percent", "rotate"]
 
@@ -23,70 +25,52 @@ class UncertainDef:
     ----------
     unit : str
         Unit of the deviation u (and of its half width and sigma).
-    description : str
-        What it perturbs, for the docs and the JSON Schema.
-    perturbs : str
-        Dotted path of the base value(s) in the case.
     deviation : {"add", "percent", "rotate"}
         base + u, base x (1 + u / 100), or an angle turned by u degrees (any angle is a direction, so
         only the half width is bounded, by 180 degrees).
-    limit : str
-        Key in ``app.spec.limits.LIMITS`` that every perturbed value must respect ("" for angles).
-    base : callable
-        The base values of a case that the deviation moves.
+    perturbs : str
+        Dotted path of the base value(s) in the case (``stages[-1]``: the last stage).
+    description : str
+        What it perturbs, for the docs and the JSON Schema.
     """
 
     unit: str
-    description: str
-    perturbs: str
     deviation: Deviation
-    limit: str
-    base: Callable[[Any], Sequence[float]]
+    perturbs: str
+    description: str
+
+    @property
+    def limit(self) -> str:
+        """Key in ``app.spec.limits.LIMITS`` that every perturbed value must respect ("" for angles)."""
+        if self.deviation == "rotate":
+            return ""
+        key = re.sub(r"\[-?\d+\]", "[]", self.perturbs)
+        return key if key in LIMITS else f"{key}[]"
+
+    def base(self, case: Any) -> tuple[float, ...]:
+        """The base values of a case that the deviation moves."""
+        node = case
+        for part in self.perturbs.split("."):
+            name, _, index = part.partition("[")
+            node = getattr(node, name)
+            if index:
+                node = node[int(index.rstrip("]"))]
+        return tuple(node) if isinstance(node, tuple) else (float(node),)
 
 
 UNCERTAIN_PARAMETERS: dict[str, UncertainDef] = {
-    "wind_direction_deg": UncertainDef(
-        "deg", "Rotation of the whole wind profile (direction FROM), degrees.", "wind.direction_from_deg",
-        "rotate", "", lambda c: c.wind.direction_from_deg,
-    ),
-    "wind_speed_pct": UncertainDef(
-        "%", "Wind speed scale, percent of the profile's speeds.", "wind.speed_mps",
-        "percent", "wind.speed_mps[]", lambda c: c.wind.speed_mps,
-    ),
-    "density_pct": UncertainDef(
-        "%", "Air density scale, percent of the atmosphere's density.", "atmosphere.density_scale",
-        "percent", "atmosphere.density_scale", lambda c: (c.atmosphere.density_scale,),
-    ),
-    "deployment_altitude_m": UncertainDef(
-        "m", "Deployment altitude offset, metres.", "deployment.altitude_m",
-        "add", "deployment.altitude_m", lambda c: (c.deployment.altitude_m,),
-    ),
-    "drag_area_m2": UncertainDef(
-        "m2", "Drag area of the last (main) canopy, m2; its reefed area keeps its ratio.", "stages[-1].drag_area_m2",
-        "add", "stages[].drag_area_m2", lambda c: (c.stages[-1].drag_area_m2,),
-    ),
-    "east_offset_m": UncertainDef(
-        "m", "East offset of the deployment point, metres.", "deployment.east_offset_m",
-        "add", "deployment.east_offset_m", lambda c: (c.deployment.east_offset_m,),
-    ),
-    "speed_mps": UncertainDef(
-        "m/s", "Deployment ground speed offset, m/s.", "deployment.speed_mps",
-        "add", "deployment.speed_mps", lambda c: (c.deployment.speed_mps,),
-    ),
-    "mass_kg": UncertainDef(
-        "kg", "Capsule mass offset, kg.", "capsule.mass_kg",
-        "add", "capsule.mass_kg", lambda c: (c.capsule.mass_kg,),
-    ),
-    "flight_path_angle_deg": UncertainDef(
-        "deg", "Deployment flight-path angle offset, degrees.", "deployment.flight_path_angle_deg",
-        "rotate", "", lambda c: (c.deployment.flight_path_angle_deg,),
-    ),
-    "heading_deg": UncertainDef(
-        "deg", "Deployment heading offset, degrees.", "deployment.heading_deg",
-        "rotate", "", lambda c: (c.deployment.heading_deg,),
-    ),
-}  # fmt: skip
-"""Name -> definition, in the paper's order."""
+    "wind_direction_deg": UncertainDef("deg", "rotate", "wind.direction_from_deg", "Wind direction offset."),
+    "wind_speed_pct": UncertainDef("%", "percent", "wind.speed_mps", "Wind speed scale, percent."),
+    "density_pct": UncertainDef("%", "percent", "atmosphere.density_scale", "Air density scale, percent."),
+    "deployment_altitude_m": UncertainDef("m", "add", "deployment.altitude_m", "Deployment altitude offset."),
+    "drag_area_m2": UncertainDef("m2", "add", "stages[-1].drag_area_m2", "Main (last) canopy's drag area offset."),
+    "east_offset_m": UncertainDef("m", "add", "deployment.east_offset_m", "East offset of the deployment point."),
+    "speed_mps": UncertainDef("m/s", "add", "deployment.speed_mps", "Deployment ground speed offset."),
+    "mass_kg": UncertainDef("kg", "add", "capsule.mass_kg", "Capsule mass offset."),
+    "flight_path_angle_deg": UncertainDef("deg", "rotate", "deployment.flight_path_angle_deg", "Flight-path offset."),
+    "heading_deg": UncertainDef("deg", "rotate", "deployment.heading_deg", "Deployment heading offset."),
+}
+"""Name -> definition, in the paper's order. The drag area's reefed area keeps its ratio to the full one."""
 
 PARAMETER_NAMES: tuple[str, ...] = tuple(UNCERTAIN_PARAMETERS)
 
