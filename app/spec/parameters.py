@@ -14,6 +14,9 @@ from typing import TYPE_CHECKING, Any, Literal
 
 from app.spec.limits import LIMITS
 
+if TYPE_CHECKING:
+    from app.spec.case import Case
+
 Deviation = Literal["add", "percent", "rotate"]
 
 
@@ -47,9 +50,9 @@ class UncertainDef:
         key = re.sub(r"\[-?\d+\]", "[]", self.perturbs)
         return key if key in LIMITS else f"{key}[]"
 
-    def base(self, case: Any) -> tuple[float, ...]:
+    def base(self, case: Case) -> tuple[float, ...]:
         """The base values of a case that the deviation moves."""
-        node = case
+        node: Any = case
         for part in self.perturbs.split("."):
             name, _, index = part.partition("[")
             node = getattr(node, name)
