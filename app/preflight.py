@@ -96,15 +96,6 @@ class ResolvedJob(ResolvedModel):
         except ValidationError as exc:
             raise CaseError.from_validation(exc, ("resolved",)) from None
 
-    def summary(self) -> dict[str, Any]:
-        """What a dry run or an estimate reports: kind, run size, budget and the kind's settings."""
-        return {
-            "kind": self.kind.value,
-            "simulations": self.simulations,
-            "budget": self.budget,
-            "settings": self.settings.model_dump(mode="json"),
-        }
-
 
 def resolve(kind: JobKind | str, spec: Spec, max_budget: int | None = None) -> ResolvedJob:
     """Resolve a validated spec into the job of ``kind``.
@@ -142,18 +133,20 @@ def resolve(kind: JobKind | str, spec: Spec, max_budget: int | None = None) -> R
         problems.extend(exc.problems)
     if settings is not None and not isinstance(settings, SimulateSettings):
         problems.extend(box_problems(case, settings.parameters))
-        if not problems:
-            problems.extend(nominal_problems(case))
     if problems or settings is None:
         raise CaseError.of(problems)
     simulations = run_size(settings)
     if budget is not None and simulations > budget:
         field = _SIZE_FIELD.get(kind, "budget")
         cap = "" if requested else " (the server cap, TUBES_MAX_BUDGET)"
-        raise CaseError.of(
-            [Problem(("job", field), f"this {kind.value} job needs about {simulations} simulations, above its "
-                     f"budget of {budget}{cap}")]
+        problems.append(
+            Problem(("job", field), f"this {kind.value} job needs about {simulations} simulations, above its "
+                    f"budget of {budget}{cap}")
         )  # fmt: skip
+    elif not isinstance(settings, SimulateSettings):
+        problems.extend(nominal_problems(case))  # last: it flies a descent
+    if problems:
+        raise CaseError.of(problems)
     return ResolvedJob(case=case, settings=settings, budget=budget, simulations=simulations)
 
 
