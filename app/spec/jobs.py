@@ -72,7 +72,7 @@ _PARAMETERS = (
 class JobSettings(SpecModel):
     """The optional ``job`` object of a spec; every field is optional (the service fills defaults)."""
 
-    seed: Annotated[int, LIMITS["job.seed"]] = described(
+    seed: Annotated[int, LIMITS["job.seed"]] | None = described(
         f"Random seed (all kinds; default {DEFAULT_SEED}): same spec + same seed = same result.", default=None
     )
     altitudes_m: Annotated[tuple[JobAltitude, ...], Strict(False)] | None = described(
