@@ -54,7 +54,6 @@ from sqlalchemy.pool import NullPool
 
 log = logging.getLogger(__name__)
 
-STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
 ACTIVE = ("queued", "running")
 FINAL = ("succeeded", "failed", "cancelled")
 DEFAULT_TEAM = "default"

@@ -14,8 +14,8 @@ from pydantic import ValidationError
 from app.api import ogc
 from app.api.deps import JobId, ReaderDep, ServiceDep, SettingsDep, StoreDep, WriterDep, find_job
 from app.api.errors import validation_errors
-from app.jobs import JobFinishedError, SpecProblemError, preflight
-from app.schemas.jobs import JobCreate
+from app.jobs import JobFinishedError, preflight
+from app.spec import CaseError, JobCreate
 
 router = APIRouter(prefix=ogc.OGC_PREFIX, tags=["ogc"])
 PROBLEM = "application/problem+json"
@@ -84,7 +84,7 @@ EXECUTE_BODY = {
                         "inputs": {
                             "type": "object",
                             "required": ["spec"],
-                            "properties": {"spec": {"$ref": "#/components/schemas/CaseSpec"}},
+                            "properties": {"spec": {"$ref": "#/components/schemas/Spec"}},
                         },
                         "outputs": {"type": "object"},
                         "response": {"type": "string", "enum": ["document", "raw"]},
@@ -130,10 +130,13 @@ async def execute(
         errors = [{**e, "loc": ["body", "inputs", *e["loc"]]} for e in exc.errors()]
         return validation_errors(errors)
     try:
-        checked = await run_in_threadpool(preflight, process_id, job.spec, settings)
-    except SpecProblemError as exc:
-        return validation_errors([{"loc": ["body", "inputs", *exc.loc], "msg": exc.message, "type": exc.kind}])
-    request_hash = hashlib.sha256(json.dumps({"kind": process_id, "spec": checked.spec}, sort_keys=True).encode())
+        checked = await run_in_threadpool(preflight, job.kind, job.spec, settings)
+    except CaseError as exc:
+        return validation_errors(
+            [{"loc": ["body", "inputs", "spec", *p.loc], "msg": p.message, "type": p.kind} for p in exc.problems]
+        )
+    spec = job.spec.model_dump(mode="json", by_alias=True, exclude_unset=True)
+    request_hash = hashlib.sha256(json.dumps({"kind": process_id, "spec": spec}, sort_keys=True).encode())
     record, _ = await run_in_threadpool(
         lambda: service.submit(
             process_id, checked, owner=writer.owner, team=writer.team, request_hash=request_hash.hexdigest()
