@@ -31,7 +31,7 @@ def test_owslib_lists_describes_executes_and_dismisses(make_stack: Any, redis_ur
     tube = client.process("tube")
     schema = tube["inputs"]["spec"]["schema"]
     assert "capsule" in schema["properties"] and "$ref" not in str(schema)  # self-contained
-    assert schema["properties"]["capsule"]["properties"]["mass_kg"]["exclusiveMinimum"] == 0
+    assert schema["properties"]["capsule"]["properties"]["mass_kg"]["minimum"] > 0  # the bounds came along
     assert tube["jobControlOptions"][0] == "async-execute"
 
     status = client.execute("simulate", {"spec": ce5}, async_=True)
