@@ -18,7 +18,7 @@ from kombu.transport.sqlalchemy import Transport as _SQLAlchemyTransport
 
 from app.config import Settings
 from app.schemas.jobs import JobStatus
-from app.store import JobRecord, JobStore
+from app.store import DEFAULT_TEAM, JobRecord, JobStore, is_outage
 
 if TYPE_CHECKING:
     from app.preflight import ResolvedJob
@@ -76,6 +76,10 @@ def celery_config(settings: Settings) -> dict[str, Any]:
         settings.data_dir.mkdir(parents=True, exist_ok=True)
     else:
         conf["broker_transport_options"] = {"visibility_timeout": visibility_timeout_s}
+        # Take a message only when a pool process is free to run it: a message held in reserve by
+        # a worker that then dies sits unacknowledged for the whole visibility timeout. (What a
+        # worker has received and not yet claimed is also re-sent when the worker dies: receipts.)
+        conf["worker_disable_prefetch"] = True
         conf["result_backend_transport_options"] = {"visibility_timeout": visibility_timeout_s}
         conf["redis_backend_health_check_interval"] = 30
     return conf
@@ -126,6 +130,7 @@ class JobService:
         self.settings = settings
         self.store = store
         self.celery = celery
+        self._sweeps = 0
 
     def submit(
         self,
@@ -133,12 +138,13 @@ class JobService:
         checked: ResolvedJob,
         *,
         owner: str | None = None,
+        team: str = DEFAULT_TEAM,
         idempotency_key: str | None = None,
         request_hash: str | None = None,
     ) -> tuple[JobRecord, bool]:
-        """Store the job and queue it; returns the record and whether it is new."""
+        """Store the job (of ``team``) and queue it; returns the record and whether it is new."""
         record, created = self.store.create_job(
-            str(uuid.uuid4()), kind, checked.stored(), budget=checked.budget, owner=owner,
+            str(uuid.uuid4()), kind, checked.stored(), budget=checked.budget, owner=owner, team=team,
             idempotency_key=idempotency_key, request_hash=request_hash,
         )  # fmt: skip
         if created:
@@ -195,16 +201,21 @@ class JobService:
             stale_after_s=self.settings.heartbeat_timeout_s,
             max_attempts=self.settings.max_attempts,
             redispatch_after_s=self.settings.redispatch_queued_after_s,
+            worker_timeout_s=self.settings.worker_timeout_s,
         )
         sent = [job_id for job_id in (*requeued, *lost) if self.dispatch(job_id)]
         parts = self.store.sweep_parts(
             stale_after_s=self.settings.heartbeat_timeout_s,
             max_attempts=self.settings.max_attempts,
             redispatch_after_s=self.settings.redispatch_queued_after_s,
+            worker_timeout_s=self.settings.worker_timeout_s,
         )
         for job_id, idx, task_id in parts:
             self._resend_part(job_id, idx, task_id)
         unassembled = self.store.sweep_unassembled(stale_after_s=self.settings.heartbeat_timeout_s)
+        self._sweeps += 1
+        if self._sweeps % 1000 == 1:
+            self.store.prune_workers()  # rows of workers gone for a day
         for job_id in unassembled:
             self._resend_assembly(job_id)
         if sent or parts or unassembled:
@@ -278,8 +289,11 @@ class Sweeper:
         while not self._stop.wait(self.interval_s):
             try:
                 self.service.sweep_once()
-            except Exception:  # keep sweeping: the database may be back at the next round
-                log.exception("sweep failed")
+            except Exception as exc:  # keep sweeping: the database may be back at the next round
+                if is_outage(exc):
+                    log.warning("sweep skipped: job store unavailable (%s)", type(exc).__name__)
+                else:
+                    log.exception("sweep failed")
 
     def stop(self) -> None:
         self._stop.set()

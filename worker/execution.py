@@ -18,7 +18,7 @@ from app.jobs import TASK_TUBE_ASSEMBLE, TASK_TUBE_PART
 from app.preflight import ResolvedJob
 from app.schemas.jobs import JobStatus
 from app.spec import Case, CaseError
-from app.store import ASSEMBLY_STAGE, FANOUT_STAGE, JobRecord
+from app.store import ASSEMBLY_STAGE, FANOUT_STAGE, JobRecord, is_outage
 from worker.context import WorkerContext
 from worker.progress import JobCancelledError, JobMonitor
 from worker.runners import run_local
@@ -57,6 +57,8 @@ def execute_job(ctx: WorkerContext, app: Celery, job_id: str, hostname: str) -> 
     except JobCancelledError:
         return "cancelled"
     except Exception as exc:
+        if is_outage(exc):
+            raise  # not the job's fault: the task goes back to the queue (worker.tasks)
         log.exception("job %s failed", job_id)
         store.fail(job_id, _describe(exc))
         return "failed"
@@ -113,6 +115,8 @@ def execute_part(
     except JobCancelledError:
         return "cancelled"
     except Exception as exc:
+        if is_outage(exc):
+            raise
         log.exception("job %s part %d failed", job_id, idx)
         store.fail(job_id, f"subproblem group {idx}: {_describe(exc)}")
         return "failed"
@@ -153,6 +157,8 @@ def execute_assembly(ctx: WorkerContext, job_id: str) -> str:
     except JobCancelledError:
         return "cancelled"
     except Exception as exc:
+        if is_outage(exc):
+            raise
         log.exception("job %s assembly failed", job_id)
         store.fail(job_id, f"assembly: {_describe(exc)}")
         return "failed"

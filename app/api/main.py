@@ -7,7 +7,6 @@ Everything the app needs (store, Celery client, sweeper) is built here, per app,
 from __future__ import annotations
 
 import gc
-import hashlib
 import importlib
 import logging
 from collections.abc import AsyncIterator
@@ -19,7 +18,9 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.middleware.cors import CORSMiddleware
 
 from app.api import errors, openapi
-from app.api.routes import cases, health, jobs, winds
+from app.api.events import JobWatcher
+from app.api.keys import KeyRing
+from app.api.routes import cases, events, health, jobs, ogc, winds
 from app.api.status_cache import StatusCache, StatusCacheMiddleware
 from app.config import Settings, ensure_api_keys, get_settings
 from app.jobs import JobService, Sweeper, make_celery
@@ -78,9 +79,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         gc.collect()
         gc.freeze()
         sweeper.start()
+        if settings.status_cache_ttl_s > 0:
+            state.watcher.start()  # keeps polled jobs' cached status fresh (and feeds the event streams)
         try:
             yield
         finally:
+            await state.watcher.close()
             sweeper.stop()
             store.dispose()
 
@@ -101,9 +105,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     state.sweeper = sweeper
     state.celery = celery
     state.generated_api_key = generated
-    state.api_key_digests = [hashlib.sha256(k.encode()).digest() for k in settings.api_keys]
+    state.keyring = KeyRing(settings.api_keys, settings.api_keys_file)
     state.case_cache = {}
     state.status_cache = StatusCache(settings.status_cache_ttl_s)
+    # Refresh a little more often than the cache's TTL, so a polled job's entry is renewed before
+    # it expires and polls keep hitting the cache.
+    refresh_s = min(settings.events_interval_s, 0.8 * settings.status_cache_ttl_s or settings.events_interval_s)
+    state.watcher = JobWatcher(store, state.status_cache, refresh_s)
 
     # Added before CORS, so that CORS wraps it and cached answers carry the CORS headers too.
     app.add_middleware(
@@ -111,7 +119,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         cache=state.status_cache,
         prefix=f"{API_PREFIX}/jobs/",
         read_requires_key=settings.read_requires_key,
-        key_digests=state.api_key_digests,
+        keyring=state.keyring,
     )
     if settings.cors_origins:
         app.add_middleware(
@@ -123,9 +131,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         )
     errors.install(app)
     app.include_router(jobs.router, prefix=API_PREFIX)
+    app.include_router(events.router, prefix=API_PREFIX)
     app.include_router(cases.router, prefix=API_PREFIX)
     app.include_router(health.router, prefix=API_PREFIX)
     app.include_router(winds.router, prefix=API_PREFIX)
+    app.include_router(ogc.router)
     # /health at the root too, for load balancers and container health checks.
     app.add_api_route("/health", health.health, include_in_schema=False)
     _include_web(app)
