@@ -19,8 +19,14 @@ body frames) solve a symmetric 9x9 system assembled from Newton-Euler about the 
 hinge force eliminated: total linear momentum of both bodies and the fluid's added momentum, and
 each body's moment balance about the hinge (where the hinge force has no moment).
 
+The 9x9 system is not solved by general elimination: its lower right 6x6 block (each body's
+inertia about the hinge) is diagonal, so the hinge acceleration solves a symmetric positive 3x3
+Schur complement (an LDL^T factorisation), and the six angular accelerations follow by
+substitution (`solve_hinge_system`). Same equations, a tenth of the arithmetic.
+
 Everything here is a pure numba function of (time, state, parameter arrays). Scalar parameter
-layout: the `P_*` indices; per-stage layout: the `S_*` indices.
+layout: the `P_*` indices; per-stage layout: the `S_*` indices; state layout: the `Y_*` indices
+(the single source of truth: `state_vector` builds a state from the capsule's motion).
 """
 
 from __future__ import annotations
@@ -31,11 +37,17 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
-from app.engine.atmosphere import G0_MPS2, density_kg_m3
-from app.engine.wind import wind_at
+from app.engine.atmosphere import G0_MPS2, table_density_kg_m3
+from app.engine.wind import table_wind
 
 NY = 20
 """Length of the state vector."""
+Y_HINGE_POSITION_M = 0  # 3: east, north, up
+Y_HINGE_VELOCITY_MPS = 3  # 3: world frame
+Y_CAPSULE_QUATERNION = 6  # 4: (w, x, y, z), body -> world
+Y_CAPSULE_RATE_RADPS = 10  # 3: capsule body frame
+Y_PARACHUTE_QUATERNION = 13  # 4: (w, x, y, z), body -> world
+Y_PARACHUTE_RATE_RADPS = 17  # 3: parachute body frame
 
 # Scalar parameters of one trajectory.
 P_CAPSULE_MASS_KG = 0
@@ -162,39 +174,66 @@ def _mul_t(C: npt.NDArray[np.float64], v0: float, v1: float, v2: float) -> tuple
 
 
 @nb.njit(cache=True)
-def solve_in_place(M: npt.NDArray[np.float64], b: npt.NDArray[np.float64]) -> bool:
-    """Gaussian elimination with partial pivoting; b becomes the solution. False if M is singular."""
-    n = b.size
-    for col in range(n):
-        piv = col
-        best = abs(M[col, col])
-        for r in range(col + 1, n):
-            if abs(M[r, col]) > best:
-                best = abs(M[r, col])
-                piv = r
-        if best < 1e-300 or not math.isfinite(best):
-            return False
-        if piv != col:
-            for c in range(col, n):
-                tmp = M[col, c]
-                M[col, c] = M[piv, c]
-                M[piv, c] = tmp
-            tmp = b[col]
-            b[col] = b[piv]
-            b[piv] = tmp
-        inv = 1.0 / M[col, col]
-        for r in range(col + 1, n):
-            f = M[r, col] * inv
-            if f != 0.0:
-                for c in range(col + 1, n):
-                    M[r, c] -= f * M[col, c]
-                b[r] -= f * b[col]
-    for r in range(n - 1, -1, -1):
-        acc = b[r]
-        for c in range(r + 1, n):
-            acc -= M[r, c] * b[c]
-        b[r] = acc / M[r, r]
-    return True
+def _dcm(
+    w: float, x: float, y: float, z: float
+) -> tuple[float, float, float, float, float, float, float, float, float]:
+    """Body->world rotation of the quaternion (w, x, y, z), row by row (need not be unit)."""
+    s = 2.0 / (w * w + x * x + y * y + z * z)
+    return (
+        1.0 - s * (y * y + z * z),
+        s * (x * y - w * z),
+        s * (x * z + w * y),
+        s * (x * y + w * z),
+        1.0 - s * (x * x + z * z),
+        s * (y * z - w * x),
+        s * (x * z - w * y),
+        s * (y * z + w * x),
+        1.0 - s * (x * x + y * y),
+    )
+
+
+@nb.njit(cache=True)
+def solve_hinge_system(
+    s_iso: float,
+    s_axis: float,
+    p0: tuple[float, float, float],
+    k1: float,
+    c2: tuple[float, float, float],
+    k2: float,
+    c1: tuple[float, float, float],
+    r: tuple[float, float, float],
+) -> tuple[bool, float, float, float]:
+    """Solve the hinge's 3x3 Schur complement S a = r by LDL^T; False if S is not positive definite.
+
+    S = s_iso I + s_axis p0 p0^T - k1 c2 c2^T - k2 c1 c1^T: what is left of the 9x9 mass matrix
+    once both bodies' (diagonal) inertias about the hinge are eliminated (see `rhs`).
+    """
+    s00 = s_iso + s_axis * p0[0] * p0[0] - k1 * c2[0] * c2[0] - k2 * c1[0] * c1[0]
+    s11 = s_iso + s_axis * p0[1] * p0[1] - k1 * c2[1] * c2[1] - k2 * c1[1] * c1[1]
+    s22 = s_iso + s_axis * p0[2] * p0[2] - k1 * c2[2] * c2[2] - k2 * c1[2] * c1[2]
+    s10 = s_axis * p0[1] * p0[0] - k1 * c2[1] * c2[0] - k2 * c1[1] * c1[0]
+    s20 = s_axis * p0[2] * p0[0] - k1 * c2[2] * c2[0] - k2 * c1[2] * c1[0]
+    s21 = s_axis * p0[2] * p0[1] - k1 * c2[2] * c2[1] - k2 * c1[2] * c1[1]
+    tiny = 1e-12 * (abs(s00) + abs(s11) + abs(s22))
+    d0 = s00
+    if not d0 > tiny:  # also NaN
+        return False, 0.0, 0.0, 0.0
+    l10 = s10 / d0
+    l20 = s20 / d0
+    d1 = s11 - l10 * s10
+    if not d1 > tiny:
+        return False, 0.0, 0.0, 0.0
+    l21 = (s21 - l20 * s10) / d1
+    d2 = s22 - l20 * s20 - l21 * l21 * d1
+    if not d2 > tiny:
+        return False, 0.0, 0.0, 0.0
+    z0 = r[0]
+    z1 = r[1] - l10 * z0
+    z2 = r[2] - l20 * z0 - l21 * z1
+    x2 = z2 / d2
+    x1 = z1 / d1 - l21 * x2
+    x0 = z0 / d0 - l10 * x1 - l20 * x2
+    return True, x0, x1, x2
 
 
 @nb.njit(cache=True)
@@ -231,16 +270,13 @@ def rhs(
     stage: npt.NDArray[np.float64],
     t_stage: float,
     packed_mass_kg: float,
-    wind_alt_m: npt.NDArray[np.float64],
-    wind_east_mps: npt.NDArray[np.float64],
-    wind_north_mps: npt.NDArray[np.float64],
-    Cc: npt.NDArray[np.float64],
-    Cp: npt.NDArray[np.float64],
-    M: npt.NDArray[np.float64],
-    b: npt.NDArray[np.float64],
+    rho_table: npt.NDArray[np.float64],
+    rho_base_m: float,
+    rho_inv_step: float,
+    W: npt.NDArray[np.float64],
     dy: npt.NDArray[np.float64],
 ) -> bool:
-    """Time derivative of the state into `dy`; False if the mass matrix is singular.
+    """Time derivative of the state into `dy`; False if the mass matrix is singular (or the state NaN).
 
     Parameters
     ----------
@@ -250,8 +286,9 @@ def rhs(
     stage : the attached stage's parameters (`S_*`).
     t_stage : time at which that stage was triggered, s.
     packed_mass_kg : mass of canopies still packed in the capsule, kg.
-    wind_alt_m, wind_east_mps, wind_north_mps : nominal wind table.
-    Cc, Cp, M, b : work arrays (3x3, 3x3, 9x9, 9).
+    rho_table, rho_base_m, rho_inv_step : density table (`atmosphere.DensityTable`): values
+        (kg/m^3), altitude of the first (m) and 1 / grid step (1/m); `P_DENSITY_SCALE` scales it.
+    W : this descent's prepared wind table (`wind.fill_wind_table`), already rotated and scaled.
     dy : output, same layout as y.
     """
     aero = P[P_AERO_ON] > 0.5
@@ -261,54 +298,62 @@ def rhs(
     lp = stage[S_RISER_M]
     cds = stage_drag_area_m2(stage, t - t_stage)
     radius = canopy_radius_m(cds)
+    rho_scale = P[P_DENSITY_SCALE]
 
-    quat_to_dcm(y[6:10], Cc)
-    quat_to_dcm(y[13:17], Cp)
+    # Rotations body -> world, element (row, column): column 0 is the body's axis from the hinge.
+    c00, c01, c02, c10, c11, c12, c20, c21, c22 = _dcm(y[6], y[7], y[8], y[9])
+    p00, p01, p02, p10, p11, p12, p20, p21, p22 = _dcm(y[13], y[14], y[15], y[16])
     vo0, vo1, vo2 = y[3], y[4], y[5]
     wc0, wc1, wc2 = y[10], y[11], y[12]
     wp0, wp1, wp2 = y[17], y[18], y[19]
 
-    # --- capsule kinematics: rho_c = lc * x_c
-    wxr_c = (0.0, wc2 * lc, -wc1 * lc)  # omega_c x rho_c, body
-    cen_c = _cross(wc0, wc1, wc2, wxr_c[0], wxr_c[1], wxr_c[2])  # omega x (omega x rho), body
-    # --- canopy point kinematics: rho_p = lp * x_p
-    wxr_p = (0.0, wp2 * lp, -wp1 * lp)
-    cen_p = _cross(wp0, wp1, wp2, wxr_p[0], wxr_p[1], wxr_p[2])
+    # --- capsule kinematics, body c: omega x rho_c = (0, xc1, xc2), rho_c = lc x_c
+    xc1 = wc2 * lc
+    xc2 = -wc1 * lc
+    cenc0 = wc1 * xc2 - wc2 * xc1  # omega x (omega x rho)
+    cenc1 = -wc0 * xc2
+    cenc2 = wc0 * xc1
+    # --- canopy point kinematics, body p
+    xp1 = wp2 * lp
+    xp2 = -wp1 * lp
+    cenp0 = wp1 * xp2 - wp2 * xp1
+    cenp1 = -wp0 * xp2
+    cenp2 = wp0 * xp1
 
-    alt_c = y[2] + lc * Cc[2, 0]
-    alt_p = y[2] + lp * Cp[2, 0]
+    alt_c = y[2] + lc * c20
+    alt_p = y[2] + lp * p20
 
     # --- capsule aerodynamics (drag at its centre of mass), world frame
     fc0 = 0.0
     fc1 = 0.0
     fc2 = 0.0
-    if aero and P[P_CAPSULE_CDS_M2] > 0.0:
-        rho_c = density_kg_m3(alt_c, P[P_DENSITY_SCALE])
-        we, wn, _, _ = wind_at(
-            alt_c, wind_alt_m, wind_east_mps, wind_north_mps, P[P_WIND_ROTATION_RAD], P[P_WIND_SCALE]
-        )
-        vcw = _mul(Cc, wxr_c[0], wxr_c[1], wxr_c[2])
-        r0 = vo0 + vcw[0] - we
-        r1 = vo1 + vcw[1] - wn
-        r2 = vo2 + vcw[2]
-        speed = math.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
-        k = -0.5 * rho_c * speed * P[P_CAPSULE_CDS_M2]
+    cds_c = P[P_CAPSULE_CDS_M2]
+    if aero and cds_c > 0.0:
+        rho_c = table_density_kg_m3(alt_c, rho_table, rho_base_m, rho_inv_step) * rho_scale
+        we, wn, _, _ = table_wind(alt_c, W)
+        r0 = vo0 + c01 * xc1 + c02 * xc2 - we
+        r1 = vo1 + c11 * xc1 + c12 * xc2 - wn
+        r2 = vo2 + c21 * xc1 + c22 * xc2
+        k = -0.5 * rho_c * math.sqrt(r0 * r0 + r1 * r1 + r2 * r2) * cds_c
         fc0 = k * r0
         fc1 = k * r1
         fc2 = k * r2
 
     # --- canopy relative velocity (body p) and air data
-    rho_p = density_kg_m3(alt_p, P[P_DENSITY_SCALE])
-    we, wn, dwe, dwn = wind_at(
-        alt_p, wind_alt_m, wind_east_mps, wind_north_mps, P[P_WIND_ROTATION_RAD], P[P_WIND_SCALE]
-    )
-    vr = _mul_t(Cp, vo0 - we, vo1 - wn, vo2)
-    vr0 = vr[0] + wxr_p[0]
-    vr1 = vr[1] + wxr_p[1]
-    vr2 = vr[2] + wxr_p[2]
-    vp_up = vo2 + _mul(Cp, wxr_p[0], wxr_p[1], wxr_p[2])[2]
-    # Wind change seen by the moving canopy (steady but sheared wind): dw/dt = dw/dh * dh/dt.
-    wdot_b = _mul_t(Cp, dwe * vp_up, dwn * vp_up, 0.0)
+    rho_p = table_density_kg_m3(alt_p, rho_table, rho_base_m, rho_inv_step) * rho_scale
+    we, wn, dwe, dwn = table_wind(alt_p, W)
+    u0 = vo0 - we
+    u1 = vo1 - wn
+    vr0 = p00 * u0 + p10 * u1 + p20 * vo2
+    vr1 = p01 * u0 + p11 * u1 + p21 * vo2 + xp1
+    vr2 = p02 * u0 + p12 * u1 + p22 * vo2 + xp2
+    vp_up = vo2 + p21 * xp1 + p22 * xp2
+    # Wind change seen by the moving canopy (steady but sheared wind): dw/dt = dw/dh * dh/dt, body p.
+    de = dwe * vp_up
+    dn = dwn * vp_up
+    wd0 = p00 * de + p10 * dn
+    wd1 = p01 * de + p11 * dn
+    wd2 = p02 * de + p12 * dn
 
     fp0 = 0.0
     fp1 = 0.0
@@ -317,12 +362,12 @@ def rhs(
     md2 = 0.0
     vrel = math.sqrt(vr0 * vr0 + vr1 * vr1 + vr2 * vr2)
     if aero and vrel > 1e-9 and cds > 0.0:
-        q = 0.5 * rho_p * vrel * vrel
+        # q CdS along the flow f = -v_r/|v_r|; axial part cos(alpha), normal part sin(alpha) * kn.
+        qs = 0.5 * rho_p * vrel * cds
         kn = stage[S_NORMAL_FACTOR]
-        # Flow direction f = -v_r/|v_r|; axial part cos(alpha), normal part sin(alpha) * kn.
-        fp0 = q * cds * (-vr0 / vrel)
-        fp1 = q * cds * kn * (-vr1 / vrel)
-        fp2 = q * cds * kn * (-vr2 / vrel)
+        fp0 = -qs * vr0
+        fp1 = -qs * kn * vr1
+        fp2 = -qs * kn * vr2
         diam = 2.0 * radius
         kd = 0.25 * rho_p * vrel * cds * diam * diam * stage[S_CMQ]
         md1 = kd * wp1
@@ -335,20 +380,18 @@ def rhs(
     if P[P_ADDED_MASS_ON] > 0.5 and cds > 0.0:
         a11, a33, a66 = canopy_added_mass(stage[S_ADDED_MASS_COEFF], stage[S_TRANSVERSE_RATIO], rho_p, cds)
     # F_am = -A (C^T a_o + dw x rho + cen_p - wdot - w x v_r) - w x (A v_r); the part without unknowns:
-    wxv = _cross(wp0, wp1, wp2, vr0, vr1, vr2)
-    g0 = cen_p[0] - wdot_b[0] - wxv[0]
-    g1 = cen_p[1] - wdot_b[1] - wxv[1]
-    g2 = cen_p[2] - wdot_b[2] - wxv[2]
-    wav = _cross(wp0, wp1, wp2, a11 * vr0, a33 * vr1, a33 * vr2)
-    fam0 = -a11 * g0 - wav[0]
-    fam1 = -a33 * g1 - wav[1]
-    fam2 = -a33 * g2 - wav[2]
-    # Munk moment -v_r x (A v_r) and the rotational added inertia's gyroscopic term.
-    munk = _cross(vr0, vr1, vr2, a11 * vr0, a33 * vr1, a33 * vr2)
-    gyro_a = _cross(wp0, wp1, wp2, 0.0, a66 * wp1, a66 * wp2)
-    mam1 = -munk[1] - gyro_a[1]
-    mam2 = -munk[2] - gyro_a[2]
-    mam0 = -munk[0] - gyro_a[0]
+    g0 = cenp0 - wd0 - (wp1 * vr2 - wp2 * vr1)
+    g1 = cenp1 - wd1 - (wp2 * vr0 - wp0 * vr2)
+    g2 = cenp2 - wd2 - (wp0 * vr1 - wp1 * vr0)
+    av0 = a11 * vr0
+    av1 = a33 * vr1
+    av2 = a33 * vr2
+    f0 = fp0 - a11 * g0 - (wp1 * av2 - wp2 * av1)  # aerodynamic + added-mass force, body p
+    f1 = fp1 - a33 * g1 - (wp2 * av0 - wp0 * av2)
+    f2 = fp2 - a33 * g2 - (wp0 * av1 - wp1 * av0)
+    # Munk moment -v_r x (A v_r) and the rotational added inertia's gyroscopic term (no axial part).
+    mam1 = -(a11 - a33) * vr0 * vr2 + a66 * wp0 * wp2
+    mam2 = (a11 - a33) * vr0 * vr1 - a66 * wp0 * wp1
 
     # --- inertias about the hinge (body frames)
     jc0 = P[P_CAPSULE_IXX]
@@ -357,84 +400,83 @@ def rhs(
     # Canopy as a hemispherical shell of the inflated radius, lines and risers lumped with it.
     jp0 = mp * radius * radius * (2.0 / 3.0) + 1e-6
     jp1 = mp * radius * radius * (5.0 / 12.0) + mp * lp * lp
-    jp2 = jp1
 
     # --- hinge damping on the relative angular velocity (world)
     kh = P[P_HINGE_DAMPING_NMS]
-    wpw = _mul(Cp, wp0, wp1, wp2)
-    wcw = _mul(Cc, wc0, wc1, wc2)
-    tc = _mul_t(Cc, kh * (wpw[0] - wcw[0]), kh * (wpw[1] - wcw[1]), kh * (wpw[2] - wcw[2]))
-    tp = _mul_t(Cp, -kh * (wpw[0] - wcw[0]), -kh * (wpw[1] - wcw[1]), -kh * (wpw[2] - wcw[2]))
+    dw0 = kh * (p00 * wp0 + p01 * wp1 + p02 * wp2 - (c00 * wc0 + c01 * wc1 + c02 * wc2))
+    dw1 = kh * (p10 * wp0 + p11 * wp1 + p12 * wp2 - (c10 * wc0 + c11 * wc1 + c12 * wc2))
+    dw2 = kh * (p20 * wp0 + p21 * wp1 + p22 * wp2 - (c20 * wc0 + c21 * wc1 + c22 * wc2))
 
-    # --- mass matrix
-    for i in range(9):
-        for j in range(9):
-            M[i, j] = 0.0
-    am1 = mp + a33  # transverse mass of the canopy point (rigid + added)
-    for i in range(3):
-        for j in range(3):
-            M[i, j] = Cp[i, 0] * a11 * Cp[j, 0] + Cp[i, 1] * a33 * Cp[j, 1] + Cp[i, 2] * a33 * Cp[j, 2]
-        M[i, i] += mc + mp
-        # d(a_c)/d(dw_c): -mc Cc [rho_c]x ; d(a_p)/d(dw_p): -Cp (mp + A) [rho_p]x
-        M[i, 4] = -mc * lc * Cc[i, 2]
-        M[i, 5] = mc * lc * Cc[i, 1]
-        M[i, 7] = -am1 * lp * Cp[i, 2]
-        M[i, 8] = am1 * lp * Cp[i, 1]
-        M[4, i] = M[i, 4]
-        M[5, i] = M[i, 5]
-        M[7, i] = M[i, 7]
-        M[8, i] = M[i, 8]
-    M[3, 3] = jc0
-    M[4, 4] = jc1
-    M[5, 5] = jc2
-    M[6, 6] = jp0
-    M[7, 7] = jp1 + a33 * lp * lp + a66
-    M[8, 8] = jp2 + a33 * lp * lp + a66
+    # --- right-hand side of the 9x9 system
+    b0 = fc0 + p00 * f0 + p01 * f1 + p02 * f2 - mc * (c01 * cenc1 + c02 * cenc2 + c00 * cenc0)
+    b0 -= mp * (p00 * cenp0 + p01 * cenp1 + p02 * cenp2)
+    b1 = fc1 + p10 * f0 + p11 * f1 + p12 * f2 - mc * (c10 * cenc0 + c11 * cenc1 + c12 * cenc2)
+    b1 -= mp * (p10 * cenp0 + p11 * cenp1 + p12 * cenp2)
+    b2 = (mc + mp) * _GRAVITY_UP_MPS2 + fc2 + p20 * f0 + p21 * f1 + p22 * f2
+    b2 -= mc * (c20 * cenc0 + c21 * cenc1 + c22 * cenc2) + mp * (p20 * cenp0 + p21 * cenp1 + p22 * cenp2)
+    # capsule moments about the hinge: rho_c x (C^T (m g + F_c)) - w x J w + hinge torque C^T dw
+    fz = fc2 + mc * _GRAVITY_UP_MPS2
+    fcb1 = c01 * fc0 + c11 * fc1 + c21 * fz
+    fcb2 = c02 * fc0 + c12 * fc1 + c22 * fz
+    b3 = -(wc1 * jc2 * wc2 - wc2 * jc1 * wc1) + (c00 * dw0 + c10 * dw1 + c20 * dw2)
+    b4 = -lc * fcb2 - (wc2 * jc0 * wc0 - wc0 * jc2 * wc2) + (c01 * dw0 + c11 * dw1 + c21 * dw2)
+    b5 = lc * fcb1 - (wc0 * jc1 * wc1 - wc1 * jc0 * wc0) + (c02 * dw0 + c12 * dw1 + c22 * dw2)
+    # parachute moments about the hinge (its weight in body p is m_p g C_p^T e_up)
+    fpt1 = mp * _GRAVITY_UP_MPS2 * p21 + f1
+    fpt2 = mp * _GRAVITY_UP_MPS2 * p22 + f2
+    b6 = -(wp1 * jp1 * wp2 - wp2 * jp1 * wp1) - (p00 * dw0 + p10 * dw1 + p20 * dw2)
+    b7 = -lp * fpt2 + md1 + mam1 - (wp2 * jp0 * wp0 - wp0 * jp1 * wp2) - (p01 * dw0 + p11 * dw1 + p21 * dw2)
+    b8 = lp * fpt1 + md2 + mam2 - (wp0 * jp1 * wp1 - wp1 * jp0 * wp0) - (p02 * dw0 + p12 * dw1 + p22 * dw2)
 
-    # --- right-hand side
-    cenc_w = _mul(Cc, cen_c[0], cen_c[1], cen_c[2])
-    cenp_w = _mul(Cp, cen_p[0], cen_p[1], cen_p[2])
-    fpw = _mul(Cp, fp0 + fam0, fp1 + fam1, fp2 + fam2)
-    b[0] = fc0 + fpw[0] - mc * cenc_w[0] - mp * cenp_w[0]
-    b[1] = fc1 + fpw[1] - mc * cenc_w[1] - mp * cenp_w[1]
-    b[2] = (mc + mp) * _GRAVITY_UP_MPS2 + fc2 + fpw[2] - mc * cenc_w[2] - mp * cenp_w[2]
-
-    # capsule moments about the hinge: rho_c x (C^T (m g + F_c)) - w x J w + hinge torque
-    fcb = _mul_t(Cc, fc0, fc1, fc2 + mc * _GRAVITY_UP_MPS2)
-    mcg = _cross(lc, 0.0, 0.0, fcb[0], fcb[1], fcb[2])
-    gyc = _cross(wc0, wc1, wc2, jc0 * wc0, jc1 * wc1, jc2 * wc2)
-    b[3] = mcg[0] - gyc[0] + tc[0]
-    b[4] = mcg[1] - gyc[1] + tc[1]
-    b[5] = mcg[2] - gyc[2] + tc[2]
-
-    # parachute moments about the hinge
-    gpb = _mul_t(Cp, 0.0, 0.0, mp * _GRAVITY_UP_MPS2)
-    fpt0 = gpb[0] + fp0 + fam0
-    fpt1 = gpb[1] + fp1 + fam1
-    fpt2 = gpb[2] + fp2 + fam2
-    mpg = _cross(lp, 0.0, 0.0, fpt0, fpt1, fpt2)
-    gyp = _cross(wp0, wp1, wp2, jp0 * wp0, jp1 * wp1, jp2 * wp2)
-    b[6] = mpg[0] + mam0 - gyp[0] + tp[0]
-    b[7] = mpg[1] + md1 + mam1 - gyp[1] + tp[1]
-    b[8] = mpg[2] + md2 + mam2 - gyp[2] + tp[2]
-
-    if not solve_in_place(M, b):
+    # --- mass matrix, by blocks: [[A, Bc, Bp], [Bc^T, Dc, 0], [Bp^T, 0, Dp]] with
+    #   A  = (mc + mp) E + C_p diag(a11, a33, a33) C_p^T            (C_p orthonormal)
+    #   Bc = -mc C_c [rho_c]x : columns (0, -mc lc c_2, mc lc c_1)   (c_j = column j of C_c)
+    #   Bp = -C_p (mp E + A) [rho_p]x : columns (0, -am lp p_2, am lp p_1), am = mp + a33
+    #   Dc = diag(jc0, jc1, jc2), Dp = diag(jp0, dp, dp), dp = jp1 + a33 lp^2 + a66
+    dp = jp1 + a33 * lp * lp + a66
+    if not (jc0 > 0.0 and jc1 > 0.0 and jc2 > 0.0 and dp > 0.0):  # also NaN
+        return False
+    mcl = mc * lc
+    apl = (mp + a33) * lp
+    kp = apl * apl / dp
+    # Eliminating the angular accelerations leaves S a_o = r with
+    #   S = A - Bc Dc^-1 Bc^T - Bp Dp^-1 Bp^T = (mc + mp + a33 - kp) E + (a11 - a33 + kp) p_0 p_0^T
+    #       - (mcl^2 / jc1) c_2 c_2^T - (mcl^2 / jc2) c_1 c_1^T       (p_1 p_1^T + p_2 p_2^T = E - p_0 p_0^T)
+    e4 = mcl * b4 / jc1
+    e5 = mcl * b5 / jc2
+    e7 = apl * b7 / dp
+    e8 = apl * b8 / dp
+    ok, ax, ay, az = solve_hinge_system(
+        mc + mp + a33 - kp,
+        a11 - a33 + kp,
+        (p00, p10, p20),
+        mcl * mcl / jc1,
+        (c02, c12, c22),
+        mcl * mcl / jc2,
+        (c01, c11, c21),
+        (
+            b0 + e4 * c02 - e5 * c01 + e7 * p02 - e8 * p01,
+            b1 + e4 * c12 - e5 * c11 + e7 * p12 - e8 * p11,
+            b2 + e4 * c22 - e5 * c21 + e7 * p22 - e8 * p21,
+        ),
+    )
+    if not ok:
         return False
 
     dy[0] = vo0
     dy[1] = vo1
     dy[2] = vo2
-    dy[3] = b[0]
-    dy[4] = b[1]
-    dy[5] = b[2]
+    dy[3] = ax
+    dy[4] = ay
+    dy[5] = az
     _quat_rate(y, 6, wc0, wc1, wc2, dy)
-    dy[10] = b[3]
-    dy[11] = b[4]
-    dy[12] = b[5]
+    dy[10] = b3 / jc0
+    dy[11] = (b4 + mcl * (c02 * ax + c12 * ay + c22 * az)) / jc1
+    dy[12] = (b5 - mcl * (c01 * ax + c11 * ay + c21 * az)) / jc2
     _quat_rate(y, 13, wp0, wp1, wp2, dy)
-    dy[17] = b[6]
-    dy[18] = b[7]
-    dy[19] = b[8]
+    dy[17] = b6 / jp0
+    dy[18] = (b7 + apl * (p02 * ax + p12 * ay + p22 * az)) / dp
+    dy[19] = (b8 - apl * (p01 * ax + p11 * ay + p21 * az)) / dp
     return True
 
 
@@ -483,3 +525,64 @@ def mechanical_energy_j(
     h_p = y[2] + lp * Cp[2, 0]
     e += G0_MPS2 * (mc * h_c + mp * h_p)
     return e
+
+
+def _rows(a: npt.ArrayLike, width: int, name: str) -> npt.NDArray[np.float64]:
+    arr = np.asarray(a, dtype=np.float64)
+    if arr.ndim not in (1, 2) or arr.shape[-1] != width:
+        raise ValueError(f"{name} must have shape ({width},) or (N, {width}), got {arr.shape}")
+    return np.atleast_2d(arr)
+
+
+def _unit_quaternions(q: npt.NDArray[np.float64], name: str) -> npt.NDArray[np.float64]:
+    norm = np.linalg.norm(q, axis=1)
+    if not np.all(np.isfinite(norm)) or np.any(norm < 1e-12):
+        raise ValueError(f"{name} must be finite, non-zero quaternions (w, x, y, z)")
+    return q / norm[:, None]
+
+
+def state_vector(
+    capsule_position_m: npt.ArrayLike,
+    capsule_velocity_mps: npt.ArrayLike,
+    capsule_quaternion: npt.ArrayLike,
+    capsule_rate_radps: npt.ArrayLike,
+    parachute_quaternion: npt.ArrayLike,
+    parachute_rate_radps: npt.ArrayLike,
+    cg_from_hinge_m: float,
+) -> npt.NDArray[np.float64]:
+    """Engine states (N, NY) from the capsule's tracked motion (the inverse of `capsule_com`).
+
+    Parameters
+    ----------
+    capsule_position_m : (3,) or (N, 3) capsule centre of mass, east/north/up in the case's local
+        frame, m (up = altitude above sea level).
+    capsule_velocity_mps : (3,) or (N, 3) its velocity, east/north/up, m/s.
+    capsule_quaternion, parachute_quaternion : (4,) or (N, 4) attitudes (w, x, y, z), body -> world,
+        body x axis from the hinge towards the body's centre (normalised here).
+    capsule_rate_radps, parachute_rate_radps : (3,) or (N, 3) angular velocities in each body's
+        own frame, rad/s.
+    cg_from_hinge_m : the case's `capsule.cg_from_hinge_m`, m.
+
+    Any argument may be one row, broadcast against the others. The hinge position and velocity
+    follow from the rigid capsule: r_o = r_c - C_c rho_c, v_o = v_c - C_c (omega_c x rho_c).
+    """
+    pos = _rows(capsule_position_m, 3, "capsule_position_m")
+    vel = _rows(capsule_velocity_mps, 3, "capsule_velocity_mps")
+    qc = _unit_quaternions(_rows(capsule_quaternion, 4, "capsule_quaternion"), "capsule_quaternion")
+    wc = _rows(capsule_rate_radps, 3, "capsule_rate_radps")
+    qp = _unit_quaternions(_rows(parachute_quaternion, 4, "parachute_quaternion"), "parachute_quaternion")
+    wp = _rows(parachute_rate_radps, 3, "parachute_rate_radps")
+    n = max(a.shape[0] for a in (pos, vel, qc, wc, qp, wp))
+    if any(a.shape[0] not in (1, n) for a in (pos, vel, qc, wc, qp, wp)):
+        raise ValueError(f"state_vector arguments must have 1 or {n} rows")
+    y = np.zeros((n, NY))
+    y[:, Y_CAPSULE_QUATERNION : Y_CAPSULE_QUATERNION + 4] = qc
+    y[:, Y_CAPSULE_RATE_RADPS : Y_CAPSULE_RATE_RADPS + 3] = wc
+    y[:, Y_PARACHUTE_QUATERNION : Y_PARACHUTE_QUATERNION + 4] = qp
+    y[:, Y_PARACHUTE_RATE_RADPS : Y_PARACHUTE_RATE_RADPS + 3] = wp
+    # capsule_com of a state with the hinge at rest at the origin is the CG offset and its velocity.
+    for i in range(n):
+        off = capsule_com(y[i], cg_from_hinge_m)
+        y[i, 0:3] = pos[i % pos.shape[0]] - np.array(off[0:3])
+        y[i, 3:6] = vel[i % vel.shape[0]] - np.array(off[3:6])
+    return y

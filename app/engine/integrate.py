@@ -1,14 +1,37 @@
-"""Batch integrator: adaptive Dormand-Prince 5(4) with stage events and altitude crossings (numba).
+"""Batch integrator: Dormand-Prince 5(4) through transients, a Rosenbrock-W method through steady
+phases, stage events and altitude crossings (numba).
 
-One call integrates one descent from deployment to the ground, switching parachute stages at
-their triggers and recording the crossing of every requested altitude by the capsule's centre of
-mass (interpolated inside the step by cubic Hermite on position and velocity). `integrate_batch`
-runs many descents in parallel threads (`numba.prange`), one trajectory per iteration.
+One call integrates one descent from its start (deployment, or any tracked state) to the ground,
+switching parachute stages at their triggers and recording the crossing of every requested
+altitude by the capsule's centre of mass (cubic Hermite dense output on its position and velocity
+inside the step). `integrate_batch` runs many descents in parallel threads (`numba.prange`), one
+trajectory per iteration; `integrate_serial` is the same loop without the thread pool.
 
 Step-size choice: the error per step is held to rtol relative plus atol absolute (position atol_m,
-velocity atol_m per second, attitude atol_m / 10 m per radian), with a step cap `max_step_s`. The
-default (rtol 1e-6, atol 1 cm, cap 1 s) keeps the CE-5 landing point within 1 m of a run at
-tolerances 1000 times tighter; bench/simulate.py measures that figure on every run.
+velocity atol_m per second, attitude atol_m / 10 m per radian), with a step cap `max_step_s`.
+Steps land exactly on stage triggers and on the corners of the attached canopy's drag-area ramp
+(end of inflation, start and end of disreefing), where the right-hand side has a kink.
+
+Two methods, one model. While a canopy's drag area is constant (reefed hold, fully open), an
+explicit method's step is set not by accuracy but by the stability of the fastest modes: the
+lightly damped swing of the capsule under the canopy (-0.34 +- 6.85i 1/s for CE-5 under the main)
+holds Dormand-Prince at 0.35 s whatever the tolerance. Parked at that boundary it also carries a
+spurious, undamped swing (+-0.016 rad/s in the capsule's rates in steady descent, where the
+converged solution's has decayed to 1e-5 rad/s). There the integrator hands over to ROS34PW2
+(`app.engine.rosenbrock`): linearly implicit and L-stable, so its step is set by the error alone.
+
+The hand-over is decided by evidence, not by a model of the spectrum: a few explicit steps into a
+constant-drag phase, and then at growing intervals, the integrator tries one W step of `_W_GAIN`
+times the explicit step; if it passes the error test, the W-method takes over (and the step
+counts). A failed trial at a parked explicit step (h rho >= _PARKED_HRHO, rho by power iteration
+on the trial's Jacobian) holds the explicit step at 0.85 of it for 40 steps, which damps the
+spurious swing so that the next trial meets the solution, not the artefact. The W-method's error
+target is `_W_TOL` times the case's: its steps are long and the horizontal position is a neutral
+integral, so its local errors add up where Dormand-Prince's, held far below its tolerance by
+stability, never did. The Jacobian is refreshed every `_JAC_EVERY` accepted W steps or after a
+rejection, and the factorised iteration matrix is reused while the step does not change. The
+W-method hands back when its steps fall below `_W_GAIN` times the explicit step it replaced, at
+the start of a drag-area ramp, and at every stage event (openings are fast transients).
 """
 
 from __future__ import annotations
@@ -27,13 +50,24 @@ from app.engine.dynamics import (
     P_MAX_STEP_S,
     P_MAX_TIME_S,
     P_RTOL,
+    P_WIND_ROTATION_RAD,
+    P_WIND_SCALE,
+    S_DISREEF_S,
+    S_INFLATION_S,
     S_PACKED_MASS_KG,
+    S_REEFED_S,
     S_TRIGGER_KIND,
     S_TRIGGER_VALUE,
+    Y_CAPSULE_QUATERNION,
+    Y_CAPSULE_RATE_RADPS,
+    Y_PARACHUTE_QUATERNION,
+    Y_PARACHUTE_RATE_RADPS,
     capsule_com,
     rhs,
     stage_drag_area_m2,
 )
+from app.engine.rosenbrock import ND, dynamic_jacobian, factorise, spectral_radius, w_step, workspace
+from app.engine.wind import NW, fill_wind_table
 
 STATUS_LANDED = 0
 STATUS_DIVERGED = 1
@@ -58,7 +92,43 @@ H_CDS = 2
 H_STATE = 3
 NH = H_STATE + NY
 
+# Work counters per descent (`integrate_batch`'s last output), for profiles and benchmarks.
+C_EXPLICIT_STEPS = 0  # accepted Dormand-Prince steps
+C_W_STEPS = 1  # accepted Rosenbrock-W steps
+C_REJECTED = 2  # rejected steps, both methods
+C_JACOBIANS = 3
+C_FACTORISATIONS = 4
+C_SWITCHES = 5  # hand-overs to the W-method (successful trials)
+C_CROSSINGS = 6  # altitude crossings located
+C_TRIALS = 7  # trial W steps
+NC = 8
+
 _MAX_STEPS = 2_000_000
+# A trial W step of _W_GAIN times the explicit step _TRIAL_FIRST explicit steps into a phase of
+# constant drag area, then after intervals doubling with each failed trial (up to _TRIAL_MAX); the
+# W-method hands back after _W_SLOW_STEPS accepted steps in a row shorter than _W_GAIN times the
+# explicit step it replaced.
+_W_GAIN = 2.0
+_TRIAL_FIRST = 4
+_TRIAL_MAX = 512
+_W_SLOW_STEPS = 4
+_JAC_EVERY = 25
+# After a failed trial, explicit steps are held for _BACKOFF_STEPS steps at this fraction of the
+# step they had reached, if that step sits at Dormand-Prince's stability boundary (h rho >=
+# _PARKED_HRHO, rho the dominant eigenvalue's modulus by power iteration on the trial's Jacobian;
+# the region ends between 2.4 on the imaginary axis and 3.3 on the real one). Parked there, the
+# method carries a spurious undamped swing; 0.85 of the step damps it (|R| 0.935 per step for the
+# CE-5 swing instead of 1.000: 15 times smaller in 40 steps), so the next trial meets the solution,
+# not the artefact. At most _BACKOFFS times per phase.
+_EXPLICIT_BACKOFF = 0.85
+_BACKOFF_STEPS = 40
+_PARKED_HRHO = 2.0
+_BACKOFFS = 3
+# The W-method's error target, as a fraction of the case's tolerance (see the module docstring).
+_W_TOL = 0.3
+# The W-method keeps its step (and so its factorisation) while the controller would change it by
+# less than this factor upwards.
+_W_HOLD = 1.25
 
 # Dormand-Prince 5(4) tableau.
 _C2, _C3, _C4, _C5 = 1 / 5, 3 / 10, 4 / 5, 8 / 9
@@ -76,6 +146,11 @@ _E1, _E3, _E4, _E5, _E6, _E7 = (
     22 / 525,
     -1 / 40,
 )
+
+
+# Rows of the per-descent work array.
+_K1, _K2, _K3, _K4, _K5, _K6, _K7, _YTMP, _YNEW, _SCALE, _ERR = range(11)
+_NWORK = 11
 
 
 @nb.njit(cache=True)
@@ -100,48 +175,113 @@ def _crossing_fraction(z0: float, vz0: float, z1: float, vz1: float, h: float, l
 
 
 @nb.njit(cache=True)
+def _error_norm(w: npt.NDArray[np.float64], y: npt.NDArray[np.float64], rtol: float) -> float:
+    """RMS of err / (scale + rtol max(|y|, |y_new|)) over the state (NaN if any term is)."""
+    acc = 0.0
+    for i in range(NY):
+        sc = w[_SCALE, i] + rtol * max(abs(y[i]), abs(w[_YNEW, i]))
+        e = w[_ERR, i] / sc
+        acc += e * e
+    return math.sqrt(acc / NY)
+
+
+@nb.njit(cache=True)
+def _dopri5_step(
+    t: float,
+    h: float,
+    y: npt.NDArray[np.float64],
+    w: npt.NDArray[np.float64],
+    P: npt.NDArray[np.float64],
+    st: npt.NDArray[np.float64],
+    t_stage: float,
+    packed: float,
+    rho_table: npt.NDArray[np.float64],
+    rho_base_m: float,
+    rho_inv_step: float,
+    W: npt.NDArray[np.float64],
+) -> bool:
+    """One Dormand-Prince step from (t, y) with w[_K1] = f(t, y): w[_YNEW] = y(t + h), w[_K7] its
+    derivative, w[_ERR] the error estimate. False if an evaluation failed."""
+    k1 = w[_K1]
+    k2 = w[_K2]
+    k3 = w[_K3]
+    k4 = w[_K4]
+    k5 = w[_K5]
+    k6 = w[_K6]
+    k7 = w[_K7]
+    yt = w[_YTMP]
+    yn = w[_YNEW]
+    for i in range(NY):
+        yt[i] = y[i] + h * _A21 * k1[i]
+    ok = rhs(t + _C2 * h, yt, P, st, t_stage, packed, rho_table, rho_base_m, rho_inv_step, W, k2)
+    for i in range(NY):
+        yt[i] = y[i] + h * (_A31 * k1[i] + _A32 * k2[i])
+    ok &= rhs(t + _C3 * h, yt, P, st, t_stage, packed, rho_table, rho_base_m, rho_inv_step, W, k3)
+    for i in range(NY):
+        yt[i] = y[i] + h * (_A41 * k1[i] + _A42 * k2[i] + _A43 * k3[i])
+    ok &= rhs(t + _C4 * h, yt, P, st, t_stage, packed, rho_table, rho_base_m, rho_inv_step, W, k4)
+    for i in range(NY):
+        yt[i] = y[i] + h * (_A51 * k1[i] + _A52 * k2[i] + _A53 * k3[i] + _A54 * k4[i])
+    ok &= rhs(t + _C5 * h, yt, P, st, t_stage, packed, rho_table, rho_base_m, rho_inv_step, W, k5)
+    for i in range(NY):
+        yt[i] = y[i] + h * (_A61 * k1[i] + _A62 * k2[i] + _A63 * k3[i] + _A64 * k4[i] + _A65 * k5[i])
+    ok &= rhs(t + h, yt, P, st, t_stage, packed, rho_table, rho_base_m, rho_inv_step, W, k6)
+    for i in range(NY):
+        yn[i] = y[i] + h * (_B1 * k1[i] + _B3 * k3[i] + _B4 * k4[i] + _B5 * k5[i] + _B6 * k6[i])
+    ok &= rhs(t + h, yn, P, st, t_stage, packed, rho_table, rho_base_m, rho_inv_step, W, k7)
+    err = w[_ERR]
+    for i in range(NY):
+        err[i] = h * (_E1 * k1[i] + _E3 * k3[i] + _E4 * k4[i] + _E5 * k5[i] + _E6 * k6[i] + _E7 * k7[i])
+    return ok
+
+
+@nb.njit(cache=True)
 def integrate_one(
     y0: npt.NDArray[np.float64],
+    t0: float,
+    stage0: int,
+    t_stage0: float,
     P: npt.NDArray[np.float64],
     stages: npt.NDArray[np.float64],
+    rho_table: npt.NDArray[np.float64],
+    rho_base_m: float,
+    rho_inv_step: float,
     wind_alt_m: npt.NDArray[np.float64],
     wind_east_mps: npt.NDArray[np.float64],
     wind_north_mps: npt.NDArray[np.float64],
     levels_m: npt.NDArray[np.float64],
     crossings: npt.NDArray[np.float64],
     history: npt.NDArray[np.float64],
+    counters: npt.NDArray[np.int64],
 ) -> tuple[int, int, int, int]:
     """Integrate one descent.
 
     Parameters
     ----------
-    y0 : initial state (NY,).
+    y0 : initial state (NY,), at time t0.
+    t0 : start time since deployment, s (0 at deployment).
+    stage0 : index of the stage attached at t0.
+    t_stage0 : time that stage was triggered, s (its drag-area ramp runs from there).
     P : scalar parameters (NP,).
     stages : stage table (n_stages, NS).
-    wind_alt_m, wind_east_mps, wind_north_mps : nominal wind table.
+    rho_table, rho_base_m, rho_inv_step : density table (see `dynamics.rhs`).
+    wind_alt_m, wind_east_mps, wind_north_mps : nominal wind profile (rotated and scaled here by
+        the row's `P_WIND_ROTATION_RAD` and `P_WIND_SCALE`).
     levels_m : altitudes (m) whose downward crossings are recorded.
     crossings : output (len(levels_m), NX), pre-filled with NaN by the caller.
     history : output (n_rows, NH) of accepted steps; pass a (0, NH) array to record nothing.
+    counters : output (NC,) work counters (`C_*`), added to.
 
     Returns
     -------
     status, accepted steps, right-hand-side evaluations, history rows written.
     """
     y = y0.copy()
-    ynew = np.empty(NY)
-    ytmp = np.empty(NY)
-    k1 = np.empty(NY)
-    k2 = np.empty(NY)
-    k3 = np.empty(NY)
-    k4 = np.empty(NY)
-    k5 = np.empty(NY)
-    k6 = np.empty(NY)
-    k7 = np.empty(NY)
-    Cc = np.empty((3, 3))
-    Cp = np.empty((3, 3))
-    M = np.empty((9, 9))
-    b = np.empty(9)
-    scale = np.empty(NY)
+    w = np.empty((_NWORK, NY))
+    Jd, GT, LU, piv, A, X, wwork = workspace()
+    W = np.empty((NW, wind_alt_m.size))
+    fill_wind_table(wind_alt_m, wind_east_mps, wind_north_mps, P[P_WIND_ROTATION_RAD], P[P_WIND_SCALE], W)
+    k1 = w[_K1]
 
     n_stages = stages.shape[0]
     n_levels = levels_m.size
@@ -152,12 +292,12 @@ def integrate_one(
     ground = P[P_GROUND_M]
     lc = P[P_CAPSULE_CG_M]
     for i in range(NY):
-        scale[i] = atol_m if i < 6 else atol_m * 0.1
+        w[_SCALE, i] = atol_m if i < 6 else atol_m * 0.1
 
-    k = 0
-    t_stage = 0.0
-    packed = stages[0, S_PACKED_MASS_KG]
-    t = 0.0
+    k = stage0
+    t_stage = t_stage0
+    packed = stages[k, S_PACKED_MASS_KG]
+    t = t0
     h = min(0.01, max_step)
     n_steps = 0
     n_rhs = 1
@@ -165,14 +305,26 @@ def integrate_one(
     # Error of the last accepted step, for the PI step controller (Gustafsson): at the stability
     # limit of the stiff canopy modes a plain controller oscillates and rejects many steps.
     err_prev = 1e-4
-    if not rhs(t, y, P, stages[0], t_stage, packed, wind_alt_m, wind_east_mps, wind_north_mps, Cc, Cp, M, b, k1):
+    implicit = False  # the W-method is stepping
+    trial_every = _TRIAL_FIRST
+    since_trial = 0  # explicit steps since the last trial (or stage event)
+    h_explicit = 0.0  # explicit step when the W-method took over (the step it has to beat)
+    h_cap = math.inf  # cap on explicit steps after a failed trial
+    cap_left = 0  # explicit steps the cap still holds
+    n_backoff = 0  # back-offs in this phase
+    n_slow = 0  # consecutive W steps that did not beat the explicit one by _W_GAIN
+    jac_age = _JAC_EVERY  # accepted W steps since the Jacobian
+    jac_fresh = False  # Jacobian taken at the current point
+    h_lu = -1.0  # step the factorisation is for (negative: none)
+    rejected_last = False
+    if not rhs(t, y, P, stages[k], t_stage, packed, rho_table, rho_base_m, rho_inv_step, W, k1):
         return STATUS_SINGULAR, 0, n_rhs, 0
     com0 = capsule_com(y, lc)
 
     if history.shape[0] > 0:
         history[0, H_TIME] = t
-        history[0, H_STAGE] = 0
-        history[0, H_CDS] = 0.0
+        history[0, H_STAGE] = k
+        history[0, H_CDS] = stage_drag_area_m2(stages[k], t - t_stage)
         history[0, H_STATE:] = y
         n_hist = 1
 
@@ -182,65 +334,120 @@ def integrate_one(
         if n_steps >= _MAX_STEPS or h < 1e-9:
             return STATUS_STEP_UNDERFLOW, n_steps, n_rhs, n_hist
         h = min(h, max_step, t_max - t + 1e-9)
-        # Land exactly on a time trigger of the next stage.
-        time_event = False
+        if not implicit:
+            h = min(h, h_cap)
+        t_next = math.inf
         if k + 1 < n_stages and stages[k + 1, S_TRIGGER_KIND] < 0.5:
             t_next = stages[k + 1, S_TRIGGER_VALUE]
-            if t + h >= t_next:
-                h = max(t_next - t, 1e-9)
-                time_event = True
         st = stages[k]
+        corner, hold = _drag_area_phase(st, t - t_stage)
+        t_corner = t_stage + corner
+        if implicit and not hold:
+            implicit = False  # a drag-area ramp begins: the explicit method follows it
+            h = min(h, h_explicit)
+        trial = (
+            not implicit
+            and hold
+            and since_trial >= trial_every
+            and max_step >= _W_GAIN * h
+            and t + _W_GAIN * h < min(t_next, t_max, t_corner)
+        )
+        if trial:
+            # One W step of _W_GAIN h from here: if it passes the error test, the W-method takes over.
+            counters[C_TRIALS] += 1
+            since_trial = 0
+            h_explicit = h
+            h = _W_GAIN * h
+            jac_age = _JAC_EVERY
+        # Land exactly on a time trigger of the next stage, and on the corners of the drag-area ramp
+        # (where the right-hand side has a kink, and the method may change).
+        time_event = False
+        corner_event = False
+        if t + h >= t_next:
+            h = max(t_next - t, 1e-9)
+            time_event = True
+        elif t + h >= t_corner:
+            h = max(t_corner - t, 1e-9)
+            corner_event = True
 
-        for i in range(NY):
-            ytmp[i] = y[i] + h * _A21 * k1[i]
-        ok = rhs(t + _C2 * h, ytmp, P, st, t_stage, packed, wind_alt_m, wind_east_mps, wind_north_mps, Cc, Cp, M, b, k2)
-        for i in range(NY):
-            ytmp[i] = y[i] + h * (_A31 * k1[i] + _A32 * k2[i])
-        ok &= rhs(
-            t + _C3 * h, ytmp, P, st, t_stage, packed, wind_alt_m, wind_east_mps, wind_north_mps, Cc, Cp, M, b, k3
-        )
-        for i in range(NY):
-            ytmp[i] = y[i] + h * (_A41 * k1[i] + _A42 * k2[i] + _A43 * k3[i])
-        ok &= rhs(
-            t + _C4 * h, ytmp, P, st, t_stage, packed, wind_alt_m, wind_east_mps, wind_north_mps, Cc, Cp, M, b, k4
-        )
-        for i in range(NY):
-            ytmp[i] = y[i] + h * (_A51 * k1[i] + _A52 * k2[i] + _A53 * k3[i] + _A54 * k4[i])
-        ok &= rhs(
-            t + _C5 * h, ytmp, P, st, t_stage, packed, wind_alt_m, wind_east_mps, wind_north_mps, Cc, Cp, M, b, k5
-        )
-        for i in range(NY):
-            ytmp[i] = y[i] + h * (_A61 * k1[i] + _A62 * k2[i] + _A63 * k3[i] + _A64 * k4[i] + _A65 * k5[i])
-        ok &= rhs(t + h, ytmp, P, st, t_stage, packed, wind_alt_m, wind_east_mps, wind_north_mps, Cc, Cp, M, b, k6)
-        for i in range(NY):
-            ynew[i] = y[i] + h * (_B1 * k1[i] + _B3 * k3[i] + _B4 * k4[i] + _B5 * k5[i] + _B6 * k6[i])
-        ok &= rhs(t + h, ynew, P, st, t_stage, packed, wind_alt_m, wind_east_mps, wind_north_mps, Cc, Cp, M, b, k7)
-        n_rhs += 6
+        if implicit or trial:
+            if rejected_last and not jac_fresh:
+                jac_age = _JAC_EVERY  # a stale Jacobian may be why: take a new one
+            if jac_age >= _JAC_EVERY:
+                if not dynamic_jacobian(
+                    t, y, k1, P, st, t_stage, packed, rho_table, rho_base_m, rho_inv_step, W, Jd, w[_YTMP], w[_ERR]
+                ):
+                    return STATUS_SINGULAR, n_steps, n_rhs, n_hist
+                n_rhs += NY - 2
+                counters[C_JACOBIANS] += 1
+                jac_age = 0
+                jac_fresh = True
+                h_lu = -1.0
+            if h != h_lu:
+                counters[C_FACTORISATIONS] += 1
+                if not factorise(h, y, Jd, GT, LU, piv, A, X, wwork[-1, :ND]):
+                    # I / (h gamma) - J singular (not seen in practice): step explicitly instead.
+                    implicit = False
+                    h_lu = -1.0
+                    h = min(h, h_explicit)
+                    trial_every = min(2 * trial_every, _TRIAL_MAX)
+                    continue
+                h_lu = h
+            ok = w_step(
+                t, h, y, k1, w[_YNEW], w[_ERR], wwork, GT, A, X,
+                P, st, t_stage, packed, rho_table, rho_base_m, rho_inv_step, W,
+            )  # fmt: skip
+            n_rhs += 3
+        else:
+            ok = _dopri5_step(t, h, y, w, P, st, t_stage, packed, rho_table, rho_base_m, rho_inv_step, W)
+            n_rhs += 6
         if not ok:
             return STATUS_SINGULAR, n_steps, n_rhs, n_hist
 
-        acc = 0.0
-        for i in range(NY):
-            e = h * (_E1 * k1[i] + _E3 * k3[i] + _E4 * k4[i] + _E5 * k5[i] + _E6 * k6[i] + _E7 * k7[i])
-            sc = scale[i] + rtol * max(abs(y[i]), abs(ynew[i]))
-            acc += (e / sc) ** 2
-        enorm = math.sqrt(acc / NY)
+        enorm = _error_norm(w, y, rtol)
+        if implicit or trial:
+            enorm *= 1.0 / _W_TOL
+        if trial:
+            if not enorm <= 1.0:
+                # The W-method cannot take the longer step here: carry on explicitly, try later.
+                h = h_explicit
+                h_cap = math.inf
+                cap_left = 0
+                if n_backoff < _BACKOFFS and h * spectral_radius(y, Jd, w[_YTMP], w[_ERR]) >= _PARKED_HRHO:
+                    n_backoff += 1
+                    h_cap = _EXPLICIT_BACKOFF * h
+                    cap_left = _BACKOFF_STEPS
+                    trial_every = _BACKOFF_STEPS
+                else:
+                    trial_every = min(2 * trial_every, _TRIAL_MAX)
+                continue
+            implicit = True
+            n_slow = 0
+            counters[C_SWITCHES] += 1
         if not math.isfinite(enorm):
             if h < 1e-6:
                 return STATUS_DIVERGED, n_steps, n_rhs, n_hist
             h *= 0.1
+            rejected_last = True
+            counters[C_REJECTED] += 1
             continue
         if enorm > 1.0:
-            h *= max(0.2, 0.9 * enorm**-0.2)
+            if implicit:
+                h *= max(0.2, 0.9 * enorm ** (-1.0 / 3.0))
+            else:
+                h *= max(0.2, 0.9 * enorm**-0.2)
+            rejected_last = True
+            counters[C_REJECTED] += 1
             continue
 
+        ynew = w[_YNEW]
         # Accepted: renormalise the quaternions (the exact flow keeps them unit).
-        for base in (6, 13):
+        for base in (Y_CAPSULE_QUATERNION, Y_PARACHUTE_QUATERNION):
             qn = math.sqrt(ynew[base] ** 2 + ynew[base + 1] ** 2 + ynew[base + 2] ** 2 + ynew[base + 3] ** 2)
             for i in range(4):
                 ynew[base + i] /= qn
-        for i in range(10, 13):
-            if abs(ynew[i]) > 1e3 or abs(ynew[i + 7]) > 1e3:
+        for i in range(3):
+            if abs(ynew[Y_CAPSULE_RATE_RADPS + i]) > 1e3 or abs(ynew[Y_PARACHUTE_RATE_RADPS + i]) > 1e3:
                 return STATUS_DIVERGED, n_steps, n_rhs, n_hist
 
         com1 = capsule_com(ynew, lc)
@@ -265,12 +472,30 @@ def integrate_one(
                 crossings[j, X_VEAST] = com0[3] + s * (com1[3] - com0[3])
                 crossings[j, X_VNORTH] = com0[4] + s * (com1[4] - com0[4])
                 crossings[j, X_VUP] = com0[5] + s * (com1[5] - com0[5])
+                counters[C_CROSSINGS] += 1
 
         t += h
         n_steps += 1
         for i in range(NY):
             y[i] = ynew[i]
-            k1[i] = k7[i]
+        if implicit:
+            # The W-method has no first-same-as-last stage: evaluate at the new point.
+            if not rhs(t, y, P, st, t_stage, packed, rho_table, rho_base_m, rho_inv_step, W, k1):
+                return STATUS_SINGULAR, n_steps, n_rhs, n_hist
+            n_rhs += 1
+            counters[C_W_STEPS] += 1
+            jac_age += 1
+            jac_fresh = False
+        else:
+            for i in range(NY):
+                k1[i] = w[_K7, i]
+            counters[C_EXPLICIT_STEPS] += 1
+            since_trial += 1
+            if cap_left > 0:
+                cap_left -= 1
+                if cap_left == 0:
+                    h_cap = math.inf
+        rejected_last = False
         landed = com1[2] <= ground
         com0 = com1
 
@@ -283,58 +508,184 @@ def integrate_one(
 
         if landed:
             return STATUS_LANDED, n_steps, n_rhs, n_hist
+        if corner_event:
+            since_trial = 0
+            trial_every = _TRIAL_FIRST
+            h_cap = math.inf
+            cap_left = 0
+            n_backoff = 0
 
         if time_event and k + 1 < n_stages:
             # The next stage is attached; the previous one is released at this instant.
             k += 1
             t_stage = t
             packed = stages[k, S_PACKED_MASS_KG]
-            if not rhs(
-                t, y, P, stages[k], t_stage, packed, wind_alt_m, wind_east_mps, wind_north_mps, Cc, Cp, M, b, k1
-            ):
+            if not rhs(t, y, P, stages[k], t_stage, packed, rho_table, rho_base_m, rho_inv_step, W, k1):
                 return STATUS_SINGULAR, n_steps, n_rhs, n_hist
             n_rhs += 1
             h = min(h, 0.01)
+            # A canopy opening is a fast transient: the explicit method follows it.
+            implicit = False
+            since_trial = 0
+            trial_every = _TRIAL_FIRST
+            h_cap = math.inf
+            cap_left = 0
+            n_backoff = 0
 
         e_now = max(enorm, 1e-10)
-        fac = min(5.0, max(0.2, 0.9 * e_now**-0.14 * err_prev**0.08))
-        err_prev = e_now
-        h *= fac
+        if implicit:
+            fac = min(5.0, max(0.2, 0.9 * e_now ** (-1.0 / 3.0)))
+            if 1.0 <= fac < _W_HOLD:
+                fac = 1.0  # keep the factorisation
+            n_slow = n_slow + 1 if h < _W_GAIN * h_explicit else 0
+            h *= fac
+            if n_slow >= _W_SLOW_STEPS:
+                implicit = False
+                h = min(h, h_explicit)
+        else:
+            fac = min(5.0, max(0.2, 0.9 * e_now**-0.14 * err_prev**0.08))
+            err_prev = e_now
+            h *= fac
+
+
+@nb.njit(cache=True)
+def _drag_area_phase(stage: npt.NDArray[np.float64], since_trigger_s: float) -> tuple[float, bool]:
+    """Next corner of a stage's drag-area ramp after `since_trigger_s` (s since the trigger; inf if
+    none), and whether the drag area is constant now (reefed hold or fully open)."""
+    tau = since_trigger_s + 1e-9  # a step that landed on a corner is past it
+    c1 = stage[S_INFLATION_S]
+    c2 = c1 + stage[S_REEFED_S]
+    c3 = c2 + stage[S_DISREEF_S]
+    if tau < c1:
+        return c1, False
+    if tau < c2:
+        return c2, True
+    if tau < c3:
+        return c3, False
+    return math.inf, True
+
+
+@nb.njit(cache=True)
+def _run_rows(
+    i: int,
+    Y0: npt.NDArray[np.float64],
+    T0: npt.NDArray[np.float64],
+    K0: npt.NDArray[np.int64],
+    TS0: npt.NDArray[np.float64],
+    P: npt.NDArray[np.float64],
+    stages: npt.NDArray[np.float64],
+    rho_table: npt.NDArray[np.float64],
+    rho_base_m: float,
+    rho_inv_step: float,
+    wind_alt_m: npt.NDArray[np.float64],
+    wind_east_mps: npt.NDArray[np.float64],
+    wind_north_mps: npt.NDArray[np.float64],
+    levels_m: npt.NDArray[np.float64],
+    crossings: npt.NDArray[np.float64],
+    status: npt.NDArray[np.int64],
+    steps: npt.NDArray[np.int64],
+    calls: npt.NDArray[np.int64],
+    counters: npt.NDArray[np.int64],
+) -> None:
+    hist = np.empty((0, NH))
+    s, st, nc, _ = integrate_one(
+        Y0[i],
+        T0[i],
+        K0[i],
+        TS0[i],
+        P[i],
+        stages[i],
+        rho_table,
+        rho_base_m,
+        rho_inv_step,
+        wind_alt_m,
+        wind_east_mps,
+        wind_north_mps,
+        levels_m,
+        crossings[i],
+        hist,
+        counters[i],
+    )
+    status[i] = s
+    steps[i] = st
+    calls[i] = nc
 
 
 @nb.njit(cache=True, parallel=True)
 def integrate_batch(
     Y0: npt.NDArray[np.float64],
+    T0: npt.NDArray[np.float64],
+    K0: npt.NDArray[np.int64],
+    TS0: npt.NDArray[np.float64],
     P: npt.NDArray[np.float64],
     stages: npt.NDArray[np.float64],
+    rho_table: npt.NDArray[np.float64],
+    rho_base_m: float,
+    rho_inv_step: float,
     wind_alt_m: npt.NDArray[np.float64],
     wind_east_mps: npt.NDArray[np.float64],
     wind_north_mps: npt.NDArray[np.float64],
     levels_m: npt.NDArray[np.float64],
-) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+) -> tuple[
+    npt.NDArray[np.float64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]
+]:
     """Integrate N descents in parallel.
 
     Parameters
     ----------
-    Y0 : (N, NY) initial states. P : (N, NP) scalar parameters. stages : (N, n_stages, NS).
-    wind_* : the nominal wind table shared by all rows. levels_m : (L,) altitudes to record.
+    Y0 : (N, NY) initial states; T0 (N,) their times since deployment, s; K0 (N,) attached stage
+        indices; TS0 (N,) the times those stages were triggered, s.
+    P : (N, NP) scalar parameters. stages : (N, n_stages, NS).
+    rho_table, rho_base_m, rho_inv_step : the density table shared by all rows.
+    wind_* : the nominal wind profile shared by all rows. levels_m : (L,) altitudes to record.
 
     Returns
     -------
-    crossings (N, L, NX) NaN where not crossed, status (N,), accepted steps (N,), rhs calls (N,).
+    crossings (N, L, NX) NaN where not crossed, status (N,), accepted steps (N,), rhs calls (N,),
+    work counters (N, NC).
     """
     n = Y0.shape[0]
-    n_levels = levels_m.size
-    crossings = np.full((n, n_levels, 6), np.nan)
+    crossings = np.full((n, levels_m.size, NX), np.nan)
     status = np.zeros(n, dtype=np.int64)
     steps = np.zeros(n, dtype=np.int64)
     calls = np.zeros(n, dtype=np.int64)
+    counters = np.zeros((n, NC), dtype=np.int64)
     for i in nb.prange(n):
-        hist = np.empty((0, NH))
-        s, st, nc, _ = integrate_one(
-            Y0[i], P[i], stages[i], wind_alt_m, wind_east_mps, wind_north_mps, levels_m, crossings[i], hist
-        )
-        status[i] = s
-        steps[i] = st
-        calls[i] = nc
-    return crossings, status, steps, calls
+        _run_rows(
+            i, Y0, T0, K0, TS0, P, stages, rho_table, rho_base_m, rho_inv_step,
+            wind_alt_m, wind_east_mps, wind_north_mps, levels_m, crossings, status, steps, calls, counters,
+        )  # fmt: skip
+    return crossings, status, steps, calls, counters
+
+
+@nb.njit(cache=True)
+def integrate_serial(
+    Y0: npt.NDArray[np.float64],
+    T0: npt.NDArray[np.float64],
+    K0: npt.NDArray[np.int64],
+    TS0: npt.NDArray[np.float64],
+    P: npt.NDArray[np.float64],
+    stages: npt.NDArray[np.float64],
+    rho_table: npt.NDArray[np.float64],
+    rho_base_m: float,
+    rho_inv_step: float,
+    wind_alt_m: npt.NDArray[np.float64],
+    wind_east_mps: npt.NDArray[np.float64],
+    wind_north_mps: npt.NDArray[np.float64],
+    levels_m: npt.NDArray[np.float64],
+) -> tuple[
+    npt.NDArray[np.float64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]
+]:
+    """`integrate_batch` on the calling thread (no thread-pool wake-up): for one or two rows."""
+    n = Y0.shape[0]
+    crossings = np.full((n, levels_m.size, NX), np.nan)
+    status = np.zeros(n, dtype=np.int64)
+    steps = np.zeros(n, dtype=np.int64)
+    calls = np.zeros(n, dtype=np.int64)
+    counters = np.zeros((n, NC), dtype=np.int64)
+    for i in range(n):
+        _run_rows(
+            i, Y0, T0, K0, TS0, P, stages, rho_table, rho_base_m, rho_inv_step,
+            wind_alt_m, wind_east_mps, wind_north_mps, levels_m, crossings, status, steps, calls, counters,
+        )  # fmt: skip
+    return crossings, status, steps, calls, counters

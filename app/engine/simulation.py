@@ -1,21 +1,33 @@
-"""The public simulation entry points: one trajectory with its history, or a batch of crossings."""
+"""The public simulation entry points: one trajectory with its history, or a batch of crossings.
+
+Descents start at deployment (the case's `deployment`), or from any state: a `StartState`
+(a tracked capsule during the descent, issue 14).
+"""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 import numpy.typing as npt
 
 from app.engine.case import Case, CaseError
-from app.engine.dynamics import NY, P_CAPSULE_CG_M, capsule_com
+from app.engine.dynamics import (
+    NY,
+    P_CAPSULE_CG_M,
+    Y_CAPSULE_QUATERNION,
+    Y_PARACHUTE_QUATERNION,
+    capsule_com,
+)
 from app.engine.geo import enu_to_lonlat
 from app.engine.integrate import (
     H_CDS,
     H_STAGE,
     H_STATE,
     H_TIME,
+    NC,
     NH,
     NX,
     STATUS_LANDED,
@@ -28,12 +40,82 @@ from app.engine.integrate import (
     X_VUP,
     integrate_batch,
     integrate_one,
+    integrate_serial,
 )
-from app.engine.uncertainty import core_inputs, deviation_matrix
+from app.engine.uncertainty import CoreInputs, core_inputs, deviation_matrix
 
 FloatArray = npt.NDArray[np.float64]
 
 _HISTORY_ROWS = 200_000
+
+
+@dataclass(frozen=True)
+class StartState:
+    """A descent's start other than deployment: a state during the flight (e.g. a tracked one).
+
+    Attributes
+    ----------
+    state : (NY,) one state for every row, or (N, NY) one per row, in the layout of
+        `app.engine.dynamics` (`Y_*`); build it with `app.engine.dynamics.state_vector` from the
+        capsule's centre-of-mass position and velocity, both attitudes and both body rates.
+    time_s : time since deployment at that state, s (scalar, or (N,)).
+    stage : index into `case.stages` of the canopy attached at that time (scalar, or (N,)).
+    stage_time_s : time since deployment at which that stage was triggered, s (scalar, or (N,)):
+        its drag-area ramp (inflation, reefing, disreefing) continues from there.
+
+    With a start, the deployment's uncertain parameters (deployment altitude, speed, flight-path
+    angle, heading, east offset) no longer apply: their columns of U are ignored. The others
+    (wind, density, drag area, mass) do, and later stages still trigger as the case says.
+    """
+
+    state: FloatArray
+    time_s: float | FloatArray = 0.0
+    stage: int | npt.NDArray[np.int64] = 0
+    stage_time_s: float | FloatArray = 0.0
+
+    def rows(self, case: Case, n: int) -> tuple[FloatArray, FloatArray, npt.NDArray[np.int64], FloatArray]:
+        """Per-row (Y0, T0, K0, TS0) for n rows; CaseError naming `start.*` for a state that cannot fly."""
+        y = np.asarray(self.state, dtype=np.float64)
+        if y.ndim not in (1, 2) or y.shape[-1] != NY or (y.ndim == 2 and y.shape[0] not in (1, n)):
+            raise CaseError("start.state", f"must have shape ({NY},) or ({n}, {NY}), got {y.shape}")
+        if not np.all(np.isfinite(y)):
+            raise CaseError("start.state", "must be finite")
+        y0 = np.array(np.broadcast_to(y, (n, NY)))
+        for name, base in (("capsule", Y_CAPSULE_QUATERNION), ("parachute", Y_PARACHUTE_QUATERNION)):
+            norm = np.linalg.norm(y0[:, base : base + 4], axis=1)
+            if np.any(norm < 1e-12):
+                raise CaseError("start.state", f"the {name} quaternion must not be zero")
+            y0[:, base : base + 4] /= norm[:, None]
+
+        def per_row(value: object, name: str, dtype: type) -> npt.NDArray[np.generic]:
+            arr = np.asarray(value, dtype=dtype)
+            if arr.ndim > 1 or (arr.ndim == 1 and arr.shape[0] not in (1, n)):
+                raise CaseError(f"start.{name}", f"must be a number or {n} numbers")
+            if not np.all(np.isfinite(arr)):
+                raise CaseError(f"start.{name}", "must be finite")
+            return np.array(np.broadcast_to(arr, (n,)), dtype=dtype)
+
+        t0 = per_row(self.time_s, "time_s", np.float64).astype(np.float64)
+        k0 = per_row(self.stage, "stage", np.int64).astype(np.int64)
+        ts0 = per_row(self.stage_time_s, "stage_time_s", np.float64).astype(np.float64)
+        n_stages = len(case.stages)
+        if np.any(k0 < 0) or np.any(k0 >= n_stages):
+            raise CaseError("start.stage", f"must be a stage index 0..{n_stages - 1}")
+        if np.any(ts0 > t0):
+            raise CaseError("start.stage_time_s", "must not be after start.time_s")
+        if np.any(t0 >= case.integrator.max_time_s):
+            raise CaseError("start.time_s", f"must be before integrator.max_time_s ({case.integrator.max_time_s:g} s)")
+        lc = case.capsule.cg_from_hinge_m
+        for i in range(n):
+            k = int(k0[i])
+            if k + 1 >= n_stages:
+                continue
+            trig = case.stages[k + 1].trigger
+            if trig.kind == "time" and trig.value < t0[i]:
+                raise CaseError("start.stage", f"stage {k + 1} triggers at {trig.value:g} s, before start.time_s")
+            if trig.kind != "time" and capsule_com(y0[i], lc)[2] <= trig.value:
+                raise CaseError("start.stage", f"stage {k + 1} triggers at {trig.value:g} m, above the start state")
+        return y0, t0, k0, ts0
 
 
 @dataclass(frozen=True)
@@ -68,6 +150,18 @@ class Trajectory:
     steps: int
     rhs_evaluations: int
     landing: dict[str, float] = field(default_factory=dict)
+    start_stage_time_s: float = 0.0
+    """Trigger time of the stage attached at the first row, s (0 for a run from deployment)."""
+
+    def start_state(self, index: int) -> StartState:
+        """The `StartState` of row `index` (an accepted step): a run started there continues this one."""
+        i = int(index) % self.time_s.size
+        k = int(self.stage[i])
+        earlier = np.nonzero(self.stage[:i] < k)[0]
+        # The integrator lands a step on every trigger and switches stage after recording it, so
+        # the trigger time is that of the last row still on the previous stage.
+        stage_time = float(self.time_s[earlier[-1]]) if earlier.size else self.start_stage_time_s
+        return StartState(state=self.state[i].copy(), time_s=float(self.time_s[i]), stage=k, stage_time_s=stage_time)
 
     @property
     def speed_mps(self) -> FloatArray:
@@ -156,8 +250,14 @@ class BatchResult:
         return out
 
 
-def check_altitudes(case: Case, altitudes_m: npt.ArrayLike, field_name: str = "altitudes_m") -> FloatArray:
-    """Validate requested altitudes: finite, within [ground, deployment]; returns a float array."""
+def check_altitudes(
+    case: Case, altitudes_m: npt.ArrayLike, field_name: str = "altitudes_m", *, below_deployment: bool = True
+) -> FloatArray:
+    """Validate requested altitudes: finite, within [ground, deployment]; returns a float array.
+
+    With `below_deployment` False (descents from a `StartState`) only the ground bound applies:
+    a level above the start is simply never crossed (NaN).
+    """
     alts = np.atleast_1d(np.asarray(altitudes_m, dtype=np.float64))
     if alts.ndim != 1 or alts.size == 0:
         raise CaseError(field_name, "must be a non-empty list of altitudes in metres")
@@ -166,39 +266,69 @@ def check_altitudes(case: Case, altitudes_m: npt.ArrayLike, field_name: str = "a
             raise CaseError(f"{field_name}[{i}]", "must be finite")
         if a < case.ground_altitude_m:
             raise CaseError(f"{field_name}[{i}]", f"{a:g} m is below the ground ({case.ground_altitude_m:g} m)")
-        if a >= case.deployment.altitude_m:
+        if below_deployment and a >= case.deployment.altitude_m:
             raise CaseError(
                 f"{field_name}[{i}]", f"{a:g} m is not below the deployment altitude ({case.deployment.altitude_m:g} m)"
             )
     return alts
 
 
-def simulate_batch(case: Case, U: npt.ArrayLike | None, altitudes_m: npt.ArrayLike) -> BatchResult:
+def _integrate(
+    inputs: CoreInputs, levels: FloatArray, start: tuple[FloatArray, FloatArray, npt.NDArray[np.int64], FloatArray]
+) -> tuple[FloatArray, npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    Y0, T0, K0, TS0 = start
+    rho = inputs.density
+    # One row gains nothing from the thread pool but its wake-up.
+    run = integrate_serial if Y0.shape[0] == 1 or numba.get_num_threads() == 1 else integrate_batch
+    return run(  # type: ignore[no-any-return]
+        Y0,
+        T0,
+        K0,
+        TS0,
+        inputs.params,
+        inputs.stages,
+        rho.density_kg_m3,
+        rho.base_altitude_m,
+        1.0 / rho.step_m,
+        inputs.wind_altitude_m,
+        inputs.wind_east_mps,
+        inputs.wind_north_mps,
+        levels,
+    )
+
+
+def _start_rows(
+    case: Case, inputs: CoreInputs, start: StartState | None
+) -> tuple[FloatArray, FloatArray, npt.NDArray[np.int64], FloatArray]:
+    n = inputs.y0.shape[0]
+    if start is None:
+        return inputs.y0, np.zeros(n), np.zeros(n, dtype=np.int64), np.zeros(n)
+    return start.rows(case, n)
+
+
+def simulate_batch(
+    case: Case, U: npt.ArrayLike | None, altitudes_m: npt.ArrayLike, *, start: StartState | None = None
+) -> BatchResult:
     """Simulate N descents in parallel and record where each crosses each altitude.
 
     Parameters
     ----------
     case : the Case.
     U : (N, k) deviations from the base values, in the order and units of `case.uncertainty`
-        (nominal = zeros); None for one nominal run.
+        (nominal = zeros); None for one nominal run (or, with a per-row `start`, N nominal rows).
     altitudes_m : (L,) altitudes above sea level, m; the ground altitude is a valid entry (landing).
+    start : where the descents start (`StartState`: one state or one per row); None = deployment.
 
     Returns
     -------
     BatchResult with (N, L) east_m, north_m, time_s, velocities; NaN where an altitude is not crossed.
+    A row whose run diverged or met a singular mass matrix is `failed`, never a landing.
     """
-    levels = check_altitudes(case, altitudes_m)
-    Uarr = deviation_matrix(case, U)
+    levels = check_altitudes(case, altitudes_m, below_deployment=start is None)
+    n_start = np.asarray(start.state).shape[0] if start is not None and np.ndim(start.state) == 2 else None
+    Uarr = deviation_matrix(case, U, n_start)
     inputs = core_inputs(case, Uarr)
-    crossings, status, steps, calls = integrate_batch(
-        inputs.y0,
-        inputs.params,
-        inputs.stages,
-        inputs.wind_altitude_m,
-        inputs.wind_east_mps,
-        inputs.wind_north_mps,
-        levels,
-    )
+    crossings, status, steps, calls, _ = _integrate(inputs, levels, _start_rows(case, inputs, start))
     return BatchResult(
         altitudes_m=levels,
         east_m=crossings[:, :, X_EAST],
@@ -213,31 +343,41 @@ def simulate_batch(case: Case, U: npt.ArrayLike | None, altitudes_m: npt.ArrayLi
     )
 
 
-def simulate(case: Case, u: npt.ArrayLike | None = None) -> Trajectory:
+def simulate(case: Case, u: npt.ArrayLike | None = None, *, start: StartState | None = None) -> Trajectory:
     """Simulate one descent and return its full time history (one row per accepted step).
 
     Parameters
     ----------
     case : the Case.
     u : (k,) deviations from the base values (None = nominal).
+    start : where the descent starts (`StartState` with one state); None = deployment.
     """
     Uarr = deviation_matrix(case, None if u is None else np.atleast_1d(np.asarray(u, dtype=np.float64)))
     if Uarr.shape[0] != 1:
         raise CaseError("u", "simulate takes one deviation vector; use simulate_batch for many")
     inputs = core_inputs(case, Uarr)
+    Y0, T0, K0, TS0 = _start_rows(case, inputs, start)
     levels = np.array([case.ground_altitude_m])
     crossings = np.full((1, NX), np.nan)
     history = np.empty((_HISTORY_ROWS, NH))
+    rho = inputs.density
     status, steps, calls, rows = integrate_one(
-        inputs.y0[0],
+        Y0[0],
+        float(T0[0]),
+        int(K0[0]),
+        float(TS0[0]),
         inputs.params[0],
         inputs.stages[0],
+        rho.density_kg_m3,
+        rho.base_altitude_m,
+        1.0 / rho.step_m,
         inputs.wind_altitude_m,
         inputs.wind_east_mps,
         inputs.wind_north_mps,
         levels,
         crossings,
         history,
+        np.zeros(NC, dtype=np.int64),
     )
     hist = history[:rows].copy()
     state = hist[:, H_STATE : H_STATE + NY]
@@ -274,4 +414,5 @@ def simulate(case: Case, u: npt.ArrayLike | None = None) -> Trajectory:
         steps=int(steps),
         rhs_evaluations=int(calls),
         landing=landing,
+        start_stage_time_s=float(TS0[0]),
     )

@@ -12,7 +12,7 @@ import pytest
 from app.engine import Case, load_case, simulate, simulate_batch
 from app.engine.atmosphere import G0_MPS2, standard_atmosphere
 from app.engine.dynamics import NY, canopy_added_mass, mechanical_energy_j, quat_to_dcm
-from app.engine.integrate import H_STATE, H_TIME, NH, NX, STATUS_LANDED, STATUS_TIMEOUT, integrate_one
+from app.engine.integrate import H_STATE, H_TIME, NC, NH, NX, STATUS_LANDED, STATUS_TIMEOUT, integrate_one
 from app.engine.uncertainty import added_mass_coefficient, core_inputs
 
 
@@ -46,16 +46,24 @@ def run_history(case: Case, y0: np.ndarray | None = None, rows: int = 400_000):
     levels = np.array([case.ground_altitude_m])
     crossings = np.full((1, NX), np.nan)
     hist = np.empty((rows, NH))
+    rho = inp.density
     status, _, _, n = integrate_one(
         start,
+        0.0,
+        0,
+        0.0,
         inp.params[0],
         inp.stages[0],
+        rho.density_kg_m3,
+        rho.base_altitude_m,
+        1.0 / rho.step_m,
         inp.wind_altitude_m,
         inp.wind_east_mps,
         inp.wind_north_mps,
         levels,
         crossings,
         hist,
+        np.zeros(NC, dtype=np.int64),
     )
     return status, hist[:n], inp
 
