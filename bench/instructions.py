@@ -5,10 +5,10 @@
 Runs itself under `valgrind --tool=callgrind --collect-atstart=no` and counts only the batch call:
 a ten-line C shim (built on the fly with gcc and valgrind's callgrind.h, loaded with ctypes)
 switches collection on just before `integrate_batch` (one thread) and off just after, so imports,
-numba's cache loading and the case preparation are not counted. numba compiles for
-NUMBA_CPU_NAME=haswell (AVX2 and FMA, which valgrind emulates; it has no AVX-512), first natively
-to fill the cache, so that the run under valgrind loads that code instead of compiling it there
-(40 minutes on a shared machine). `--reference` counts today's engine (bench/reference_engine.py)
+numba's cache loading and the case preparation are not counted. numba compiles for Haswell
+(NUMBA_CPU_NAME and NUMBA_CPU_FEATURES: AVX2 and FMA, which valgrind emulates; it has no AVX-512),
+first natively to fill the cache, so that the run under valgrind loads that code instead of
+compiling it there (40 minutes on a shared machine). `--reference` counts today's engine (bench/reference_engine.py)
 on the same input arrays instead. Prints JSON: instructions per descent, right-hand-side
 evaluations and steps per descent.
 """
@@ -30,6 +30,13 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
+
+# Haswell's features, spelled out: numba keys its cache on them, and would otherwise read them from
+# the host, which valgrind's emulated CPU reports differently.
+_HASWELL = (
+    "+64bit,+avx,+avx2,+bmi,+bmi2,+cmov,+cx16,+f16c,+fma,+fxsr,+lzcnt,+mmx,+movbe,+pclmul,+popcnt,"
+    "+sahf,+sse,+sse2,+sse3,+sse4.1,+sse4.2,+ssse3,+xsave"
+)
 
 _SHIM = r"""
 #include <valgrind/callgrind.h>
@@ -110,7 +117,8 @@ def count(n: int = 20, reference: bool = False, levels: int = 5) -> dict[str, fl
                "--n", str(n), "--levels", str(levels)]  # fmt: skip
         if reference:
             cmd.append("--reference")
-        env = {**os.environ, "PYTHONPATH": os.getcwd(), "PYTHONHASHSEED": "0", "NUMBA_CPU_NAME": "haswell"}
+        env = {**os.environ, "PYTHONPATH": os.getcwd(), "PYTHONHASHSEED": "0", "NUMBA_CPU_NAME": "haswell",
+               "NUMBA_CPU_FEATURES": _HASWELL}  # fmt: skip
         native = [*cmd[cmd.index(sys.executable) :], "--n", "1"]
         subprocess.run(native, capture_output=True, env=env, check=True)
         run = subprocess.run(cmd, capture_output=True, text=True, env=env, check=True)

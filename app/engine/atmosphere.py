@@ -86,7 +86,9 @@ def standard_atmosphere(
 DENSITY_STEP_M = 10.0
 """Grid spacing of density tables, m. Linear interpolation on it is within 4.3e-7 relative of an
 exponential profile whose scale height is 5.4 km (the smallest in USSA76 below 86 km): the error is
-step^2 / (8 H^2)."""
+step^2 / (8 H^2). Within one step of a layer base, where the lapse rate jumps, it is up to
+(jump in d ln rho / dz) step / 4: 2.5e-5 at the tropopause. The air column through a descent
+(what the drag integrates) is the standard's to 1e-7 (tests/engine/test_integrator.py)."""
 STANDARD_TABLE_BOTTOM_M = -1_000.0
 """Lowest altitude of the standard table, m (ground below sea level exists: the Dead Sea is -430 m)."""
 STANDARD_TABLE_TOP_M = 90_000.0

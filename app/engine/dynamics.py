@@ -151,25 +151,11 @@ def quat_to_dcm(q: npt.NDArray[np.float64], C: npt.NDArray[np.float64]) -> None:
 
 
 @nb.njit(cache=True)
-def _cross(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> tuple[float, float, float]:
-    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
-
-
-@nb.njit(cache=True)
 def _mul(C: npt.NDArray[np.float64], v0: float, v1: float, v2: float) -> tuple[float, float, float]:
     return (
         C[0, 0] * v0 + C[0, 1] * v1 + C[0, 2] * v2,
         C[1, 0] * v0 + C[1, 1] * v1 + C[1, 2] * v2,
         C[2, 0] * v0 + C[2, 1] * v1 + C[2, 2] * v2,
-    )
-
-
-@nb.njit(cache=True)
-def _mul_t(C: npt.NDArray[np.float64], v0: float, v1: float, v2: float) -> tuple[float, float, float]:
-    return (
-        C[0, 0] * v0 + C[1, 0] * v1 + C[2, 0] * v2,
-        C[0, 1] * v0 + C[1, 1] * v1 + C[2, 1] * v2,
-        C[0, 2] * v0 + C[1, 2] * v1 + C[2, 2] * v2,
     )
 
 

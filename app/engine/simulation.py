@@ -88,7 +88,7 @@ class StartState:
             y0[:, base : base + 4] /= norm[:, None]
 
         def per_row(value: object, name: str, dtype: type) -> npt.NDArray[np.generic]:
-            arr = np.asarray(value, dtype=dtype)
+            arr: npt.NDArray[np.generic] = np.asarray(value, dtype=dtype)
             if arr.ndim > 1 or (arr.ndim == 1 and arr.shape[0] not in (1, n)):
                 raise CaseError(f"start.{name}", f"must be a number or {n} numbers")
             if not np.all(np.isfinite(arr)):
@@ -280,7 +280,7 @@ def _integrate(
     rho = inputs.density
     # One row gains nothing from the thread pool but its wake-up.
     run = integrate_serial if Y0.shape[0] == 1 or numba.get_num_threads() == 1 else integrate_batch
-    return run(  # type: ignore[no-any-return]
+    return run(
         Y0,
         T0,
         K0,
