@@ -19,6 +19,7 @@ import platform
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -110,20 +111,23 @@ def _rows_per_call(case: Any, U: np.ndarray, rows: int, reps: int) -> float:
     return n / _best(run, reps)
 
 
-def _fixed_cost_us(case: Any, U: np.ndarray, rows: int, reps: int = 30) -> dict[str, float]:
-    """Time of a simulate_batch call beyond its integration (preparation, dispatch, result), us."""
-    from app.engine import simulate_batch
-    from app.engine.simulation import _integrate, _start_rows, check_altitudes
-    from app.engine.uncertainty import core_inputs
+def _fixed_cost_us(case: Any, U: np.ndarray, rows: int, reps: int = 200) -> dict[str, float]:
+    """What a simulate_batch call of `rows` rows costs besides flying them, us: its preparation
+    (checks, parameter tables, initial states), the compiled call itself on rows given no flight
+    time (dispatch and, with threads, the pool's wake-up), and the result. Timed part by part,
+    since a whole call minus its flight is a small difference of two noisy large numbers."""
+    from app.engine.dynamics import P_MAX_TIME_S
+    from app.engine.simulation import _integrate, batch_result, prepare_batch
 
     Ur = U[:rows]
-    levels = check_altitudes(case, ALTITUDES)
-    inputs = core_inputs(case, Ur)
-    start = _start_rows(case, inputs, None)
-    whole = _best(lambda: simulate_batch(case, Ur, ALTITUDES), reps)
-    core = _best(lambda: _integrate(inputs, levels, start), reps)
-    prep = _best(lambda: core_inputs(case, Ur), reps * 10)
-    return {"per_call_us": (whole - core) * 1e6, "core_inputs_us": prep * 1e6}
+    prep = _best(lambda: prepare_batch(case, Ur, ALTITUDES), reps)
+    inputs, levels, start = prepare_batch(case, Ur, ALTITUDES)
+    idle = replace(inputs, params=inputs.params.copy())
+    idle.params[:, P_MAX_TIME_S] = 0.0  # every row stops before its first step
+    out = _integrate(idle, levels, start)
+    call = _best(lambda: _integrate(idle, levels, start), reps)
+    result = _best(lambda: batch_result(levels, *out), reps)
+    return {"per_call_us": (prep + call + result) * 1e6, "preparation_us": prep * 1e6, "call_us": call * 1e6}
 
 
 def main() -> None:

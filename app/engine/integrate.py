@@ -629,7 +629,8 @@ def integrate_batch(
 ) -> tuple[
     npt.NDArray[np.float64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]
 ]:
-    """Integrate N descents in parallel.
+    """Integrate N descents in parallel (call it with `numba.set_parallel_chunksize(1)`: rows one at a
+    time, see `simulation._integrate`).
 
     Parameters
     ----------

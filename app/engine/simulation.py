@@ -279,22 +279,30 @@ def _integrate(
     Y0, T0, K0, TS0 = start
     rho = inputs.density
     # One row gains nothing from the thread pool but its wake-up.
-    run = integrate_serial if Y0.shape[0] == 1 or numba.get_num_threads() == 1 else integrate_batch
-    return run(
-        Y0,
-        T0,
-        K0,
-        TS0,
-        inputs.params,
-        inputs.stages,
-        rho.density_kg_m3,
-        rho.base_altitude_m,
-        1.0 / rho.step_m,
-        inputs.wind_altitude_m,
-        inputs.wind_east_mps,
-        inputs.wind_north_mps,
-        levels,
-    )
+    serial = Y0.shape[0] == 1 or numba.get_num_threads() == 1
+    run = integrate_serial if serial else integrate_batch
+    # Rows one at a time, not one block per thread: a descent costs milliseconds, and a thread that is
+    # held up (another process on its core, a long descent) must not leave the others waiting. Set
+    # here: inside the compiled function it would stop numba caching it.
+    previous = numba.set_parallel_chunksize(1)
+    try:
+        return run(
+            Y0,
+            T0,
+            K0,
+            TS0,
+            inputs.params,
+            inputs.stages,
+            rho.density_kg_m3,
+            rho.base_altitude_m,
+            1.0 / rho.step_m,
+            inputs.wind_altitude_m,
+            inputs.wind_east_mps,
+            inputs.wind_north_mps,
+            levels,
+        )
+    finally:
+        numba.set_parallel_chunksize(previous)
 
 
 def _start_rows(
@@ -324,11 +332,30 @@ def simulate_batch(
     BatchResult with (N, L) east_m, north_m, time_s, velocities; NaN where an altitude is not crossed.
     A row whose run diverged or met a singular mass matrix is `failed`, never a landing.
     """
+    inputs, levels, rows = prepare_batch(case, U, altitudes_m, start)
+    return batch_result(levels, *_integrate(inputs, levels, rows))
+
+
+def prepare_batch(
+    case: Case, U: npt.ArrayLike | None, altitudes_m: npt.ArrayLike, start: StartState | None = None
+) -> tuple[CoreInputs, FloatArray, tuple[FloatArray, FloatArray, npt.NDArray[np.int64], FloatArray]]:
+    """`simulate_batch`'s checks and arrays before integration: core inputs, levels, start rows."""
     levels = check_altitudes(case, altitudes_m, below_deployment=start is None)
     n_start = np.asarray(start.state).shape[0] if start is not None and np.ndim(start.state) == 2 else None
     Uarr = deviation_matrix(case, U, n_start)
     inputs = core_inputs(case, Uarr)
-    crossings, status, steps, calls, _ = _integrate(inputs, levels, _start_rows(case, inputs, start))
+    return inputs, levels, _start_rows(case, inputs, start)
+
+
+def batch_result(
+    levels: FloatArray,
+    crossings: FloatArray,
+    status: npt.NDArray[np.int64],
+    steps: npt.NDArray[np.int64],
+    calls: npt.NDArray[np.int64],
+    counters: npt.NDArray[np.int64],
+) -> BatchResult:
+    """The integrator's output arrays as a `BatchResult` (views, no copies)."""
     return BatchResult(
         altitudes_m=levels,
         east_m=crossings[:, :, X_EAST],
