@@ -4,11 +4,11 @@ today's (bench/reference_engine.py), measured in turn in the same run.
 
     python bench/profile_engine.py [--n 40] [--no-reference]
 
-Instrumented timing, not sampling: each part's unit cost is the fastest of many repetitions of a
+Instrumented timing, not sampling: each part's unit cost is the fastest of 25 repetitions (10-20 ms each) of a
 compiled loop calling exactly the engine's function at a state of the nominal descent (t = 300 s,
 open main canopy; for the air data, at the altitudes it meets); the engine's own counters say how
-often each part runs per descent. The total per descent is timed for N dispersed descents on one
-thread; "step control and bookkeeping" is what the parts leave of it (stage combinations, error
+often each part runs per descent. The total per descent is the fastest of 7 batches of N dispersed descents on
+one thread; "step control and bookkeeping" is what the parts leave of it (stage combinations, error
 norms, the step controller, events). On a loaded machine the unit costs (fastest of many) and the
 total (fastest of three) are inflated differently, and the remainder can even come out negative:
 read it on a quiet machine.
@@ -32,7 +32,7 @@ HERE = Path(__file__).resolve().parent
 ALTITUDES = [9000.0, 7000.0, 5000.0, 3000.0, 1000.0]
 
 
-def _best_ns(fn: Any, n: int, reps: int = 7) -> float:
+def _best_ns(fn: Any, n: int, reps: int = 25) -> float:
     fn(10)
     best = float("inf")
     for _ in range(reps):
@@ -57,7 +57,7 @@ def _crossing_ns(integrate_module: Any) -> float:
             acc += herm(100.0, 4.0, 104.0, 4.1, 1.0, s) + herm(-50.0, -3.0, -53.0, -3.1, 1.0, s)
         return acc
 
-    return _best_ns(loop, 200_000)
+    return _best_ns(loop, 40_000)
 
 
 def _dispersed(case: Any, n: int) -> np.ndarray:
@@ -133,9 +133,9 @@ def profile_current(n: int) -> dict[str, Any]:
 
     out20 = np.empty(20)
     unit = {
-        "rhs": _best_ns(lambda k: loop_rhs(k, y.copy(), P, st, *args, W, out20), 200_000),
-        "air_data_pair": _best_ns(lambda k: loop_air(k, 3000.0, *args, W), 1_000_000),
-        "hinge_solve": _best_ns(loop_hinge, 1_000_000),
+        "rhs": _best_ns(lambda k: loop_rhs(k, y.copy(), P, st, *args, W, out20), 40_000),
+        "air_data_pair": _best_ns(lambda k: loop_air(k, 3000.0, *args, W), 200_000),
+        "hinge_solve": _best_ns(loop_hinge, 200_000),
     }
     Jd, GT, LU, piv, A, X, work = ros.workspace()
     f0 = np.empty(20)
@@ -156,8 +156,8 @@ def profile_current(n: int) -> dict[str, Any]:
             ros.solve(1.0, GT, A, X, u, zs)
         return u[0]
 
-    unit["w_factorise"] = _best_ns(lambda k: loop_fact(k, y, Jd, GT, LU, piv, A, X, zs), 20_000)
-    unit["w_solve"] = _best_ns(lambda k: loop_solve(k, GT, A, X, np.ones(20), zs), 200_000)
+    unit["w_factorise"] = _best_ns(lambda k: loop_fact(k, y, Jd, GT, LU, piv, A, X, zs), 4_000)
+    unit["w_solve"] = _best_ns(lambda k: loop_solve(k, GT, A, X, np.ones(20), zs), 40_000)
 
     def total_ns(levels: list[float]) -> tuple[float, Any]:
         Y0, T0, K0, TS0 = _start_rows(case, inputs, None)
@@ -165,7 +165,7 @@ def profile_current(n: int) -> dict[str, Any]:
                 inputs.wind_east_mps, inputs.wind_north_mps, np.array(levels))  # fmt: skip
         integrate_serial(*call)
         best = float("inf")
-        for _ in range(3):
+        for _ in range(7):
             t0 = time.perf_counter()
             res = integrate_serial(*call)
             best = min(best, time.perf_counter() - t0)
@@ -269,10 +269,10 @@ def profile_reference(n: int) -> dict[str, Any]:
     b0 = rng.normal(size=9)
     out20 = np.empty(20)
     unit = {
-        "rhs": _best_ns(lambda k: loop_rhs(k, y.copy(), P, st, wa, we, wn, out20), 200_000),
-        "air_data_pair": _best_ns(lambda k: loop_air(k, 3000.0, wa, we, wn), 500_000),
+        "rhs": _best_ns(lambda k: loop_rhs(k, y.copy(), P, st, wa, we, wn, out20), 40_000),
+        "air_data_pair": _best_ns(lambda k: loop_air(k, 3000.0, wa, we, wn), 200_000),
         "hinge_solve": (
-            _best_ns(lambda k: loop_solve(k, M0, b0), 200_000) - _best_ns(lambda k: loop_copy(k, M0, b0), 200_000)
+            _best_ns(lambda k: loop_solve(k, M0, b0), 40_000) - _best_ns(lambda k: loop_copy(k, M0, b0), 40_000)
         ),
     }
     levels = np.array(ALTITUDES)
@@ -282,7 +282,7 @@ def profile_reference(n: int) -> dict[str, Any]:
         nb.set_num_threads(1)
         integrate_batch(*call)
         best = float("inf")
-        for _ in range(3):
+        for _ in range(7):
             t0 = time.perf_counter()
             res = integrate_batch(*call)
             best = min(best, time.perf_counter() - t0)

@@ -37,6 +37,7 @@ the start of a drag-area ramp, and at every stage event (openings are fast trans
 from __future__ import annotations
 
 import math
+import os
 
 import numba as nb
 import numpy as np
@@ -68,6 +69,13 @@ from app.engine.dynamics import (
 )
 from app.engine.rosenbrock import ND, dynamic_jacobian, factorise, spectral_radius, w_step, workspace
 from app.engine.wind import NW, fill_wind_table
+
+# OpenMP's threads wait for work by spinning by default. Between two batches that spin takes the
+# core the calling thread needs for the next batch's preparation: on 2 cores, 8-row batches on two
+# threads ran at 290 descents/s spinning and 940 waiting passively (one thread: 810). libgomp reads
+# this when numba first starts its thread pool, so it is set here, before any batch, unless the
+# user has set it; a process that starts the pool before importing the engine keeps the default.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 STATUS_LANDED = 0
 STATUS_DIVERGED = 1
