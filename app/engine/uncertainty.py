@@ -8,6 +8,7 @@ checks that every row is still a system that can fly.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -15,7 +16,7 @@ import numba as nb
 import numpy as np
 import numpy.typing as npt
 
-from app.engine.atmosphere import DensityTable, standard_density_table
+from app.engine.atmosphere import DensityTable, density_table, standard_density_table
 from app.engine.case import Case, CaseError
 from app.engine.dynamics import (
     NP,
@@ -87,11 +88,20 @@ class CoreInputs:
 def density_table_for(case: Case) -> DensityTable:
     """The case's air density table, before `atmosphere.density_scale` and `density_pct`.
 
-    Today every case flies USSA76 (`case.atmosphere.model == "ussa1976"`). A day's atmosphere
-    (issue 13) plugs in here: build its table with `atmosphere.density_table(altitudes_m,
-    density_kg_m3)` from the sounding's samples blended into USSA76 above its top, and return it.
+    USSA76 for `case.atmosphere.model == "ussa1976"` (every case today). A day's atmosphere (issue 13:
+    the winds importer writes `{"model": "profile", "altitudes_m": [...], "density_kg_m3": [...]}`,
+    already blended into USSA76 above the sounding's top) is resampled onto the same grid, once per
+    profile, when the spec carries that model.
     """
+    atm = case.atmosphere
+    if getattr(atm, "model", "ussa1976") == "profile":
+        return _profile_table(tuple(atm.altitudes_m), tuple(atm.density_kg_m3))  # type: ignore[attr-defined]
     return standard_density_table()
+
+
+@functools.lru_cache(maxsize=16)
+def _profile_table(altitudes_m: tuple[float, ...], density_kg_m3: tuple[float, ...]) -> DensityTable:
+    return density_table(altitudes_m, density_kg_m3)
 
 
 @nb.njit(cache=True)
@@ -210,7 +220,7 @@ def core_inputs(case: Case, U: npt.ArrayLike | None = None) -> CoreInputs:
     row[P_CAPSULE_IZZ] = cap.inertia_kgm2[2]
     row[P_CAPSULE_CG_M] = cap.cg_from_hinge_m
     row[P_CAPSULE_CDS_M2] = cap.drag_area_m2
-    row[P_DENSITY_SCALE] = case.atmosphere.density_scale
+    row[P_DENSITY_SCALE] = getattr(case.atmosphere, "density_scale", 1.0)  # a day's profile is absolute
     row[P_WIND_SCALE] = 1.0
     row[P_GROUND_M] = case.ground_altitude_m
     row[P_MAX_TIME_S] = case.integrator.max_time_s

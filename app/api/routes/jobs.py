@@ -14,16 +14,13 @@ from fastapi.responses import JSONResponse, PlainTextResponse
 from app.api import formats
 from app.api.deps import ReaderDep, ServiceDep, SettingsDep, StoreDep, WriterDep
 from app.jobs import preflight
-from app.schemas.jobs import JobCreate, JobKind, JobPublic, JobsPublic, JobStatus, Message, ResultFormat
+from app.schemas.jobs import EstimatePublic, JobPublic, JobsPublic, JobStatus, Message, ResultFormat
+from app.spec import JobCreate, JobKind
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 
 JobId = Annotated[str, Path(min_length=1, max_length=64, description="The job id returned by POST /jobs.")]
-MEDIA_TYPES = {
-    ResultFormat.geojson: "application/geo+json",
-    ResultFormat.kml: "application/vnd.google-earth.kml+xml",
-    ResultFormat.csv: "text/csv",
-}
+MEDIA_TYPES = {f: formats.MEDIA_TYPES[f.value] for f in ResultFormat}
 _401: dict[int | str, dict[str, Any]] = {401: {"model": Message, "description": "missing or invalid API key"}}
 _404: dict[int | str, dict[str, Any]] = {404: {"model": Message, "description": "no such job"}}
 
@@ -54,9 +51,10 @@ def create_job(
     ] = None,
 ) -> JobPublic:
     """Validate a spec completely and queue the job; 202 with Location."""
-    checked = preflight(body.kind.value, body.spec, settings)
+    checked = preflight(body.kind, body.spec, settings)
+    spec = body.spec.model_dump(mode="json", by_alias=True, exclude_unset=True)
     request_hash = hashlib.sha256(
-        json.dumps({"kind": body.kind.value, "spec": checked.spec}, sort_keys=True).encode()
+        json.dumps({"kind": body.kind.value, "spec": spec}, sort_keys=True).encode()
     ).hexdigest()
     record, created = service.submit(
         body.kind.value, checked, owner=owner, idempotency_key=idempotency_key, request_hash=request_hash
@@ -65,6 +63,14 @@ def create_job(
     if not created:
         response.headers["Idempotent-Replayed"] = "true"
     return JobPublic.from_record(record)
+
+
+@router.post("/estimate", responses={**_401})
+def estimate_job(body: JobCreate, settings: SettingsDep, _: ReaderDep) -> EstimatePublic:
+    """What a job would cost (same body as POST /jobs; nothing is queued): simulations, budget, seconds."""
+    from app.preflight import estimate
+
+    return EstimatePublic(**estimate(preflight(body.kind, body.spec, settings), settings.worker_concurrency))
 
 
 @router.get("")
@@ -110,7 +116,7 @@ async def get_job(job_id: JobId, request: Request, _: ReaderDep) -> Response:
         **_404,
         409: {"model": Message, "description": "the job has not succeeded (yet)"},
         200: {
-            "description": "GeoJSON FeatureCollection (default), KML or CSV",
+            "description": "GeoJSON FeatureCollection (default), KML, CZML or CSV",
             "content": {"application/geo+json": {}, MEDIA_TYPES[ResultFormat.kml]: {}, "text/csv": {}},
         },
     },
@@ -119,19 +125,19 @@ def get_result(
     job_id: JobId,
     store: StoreDep,
     _: ReaderDep,
-    format: Annotated[ResultFormat, Query(description="geojson (default), kml or csv")] = ResultFormat.geojson,
+    format: Annotated[ResultFormat, Query(description="geojson (default), kml, czml or csv")] = ResultFormat.geojson,
 ) -> Response:
-    """The result of a succeeded job: GeoJSON FeatureCollection by default, or ?format=kml / csv."""
+    """The result of a succeeded job: GeoJSON FeatureCollection by default, or ?format=kml / czml / csv."""
     record = store.get_job(job_id)
     if record is None:
         raise HTTPException(404, f"no job with id {job_id}")
-    if record.status != "succeeded" or record.result is None:
+    if record.status != JobStatus.succeeded or record.result is None:
         reason = f": {record.error}" if record.error else ""
         raise HTTPException(409, f"job {job_id} is {record.status}{reason}; it has no result")
     filename = f"tubes-{record.kind}-{record.id}"
     if format is ResultFormat.geojson:
         return JSONResponse(record.result, media_type=MEDIA_TYPES[format])
-    text = formats.to_kml(record.result, filename) if format is ResultFormat.kml else formats.to_csv(record.result)
+    text = formats.render(record.result, format.value, filename)
     return PlainTextResponse(
         text,
         media_type=MEDIA_TYPES[format],
