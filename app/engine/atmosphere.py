@@ -16,9 +16,10 @@ import functools
 import math
 from dataclasses import dataclass
 
-import numba as nb
 import numpy as np
 import numpy.typing as npt
+
+from app.engine.jit import njit
 
 G0_MPS2 = 9.80665
 """Standard gravity, m/s^2 (also used for the constant gravity of the dynamics)."""
@@ -33,13 +34,13 @@ _T_BASE_K = np.array([288.15, 216.65, 216.65, 228.65, 270.65, 270.65, 214.65, 18
 _P_BASE_PA = np.array([101_325.0, 22_632.06, 5_474.889, 868.0187, 110.9063, 66.93887, 3.956420, 0.3734])
 
 
-@nb.njit(cache=True)
+@njit
 def geopotential_height_m(altitude_m: float) -> float:
     """Geopotential height H = r0 z / (r0 + z) for a geometric altitude z, both in metres."""
     return R_EARTH_M * altitude_m / (R_EARTH_M + altitude_m)
 
 
-@nb.njit(cache=True)
+@njit
 def ussa76(altitude_m: float) -> tuple[float, float, float]:
     """Temperature (K), pressure (Pa) and density (kg/m^3) at a geometric altitude (m).
 
@@ -65,7 +66,7 @@ def ussa76(altitude_m: float) -> tuple[float, float, float]:
     return t, p, rho
 
 
-@nb.njit(cache=True)
+@njit
 def density_kg_m3(altitude_m: float, density_scale: float) -> float:
     """Air density (kg/m^3) at a geometric altitude (m), multiplied by `density_scale` (1 = standard)."""
     return ussa76(altitude_m)[2] * density_scale
@@ -160,7 +161,7 @@ def density_table(
     return DensityTable(base_altitude_m=float(z[0]), step_m=float(step_m), density_kg_m3=values)
 
 
-@nb.njit(cache=True)
+@njit
 def _standard_density_grid(base_m: float, step_m: float, n: int) -> npt.NDArray[np.float64]:
     out = np.empty(n)
     for i in range(n):
@@ -177,7 +178,7 @@ def standard_density_table() -> DensityTable:
     return DensityTable(base_altitude_m=STANDARD_TABLE_BOTTOM_M, step_m=DENSITY_STEP_M, density_kg_m3=values)
 
 
-@nb.njit(cache=True)
+@njit
 def table_density_kg_m3(
     altitude_m: float, table_kg_m3: npt.NDArray[np.float64], base_altitude_m: float, inv_step_per_m: float
 ) -> float:

@@ -33,11 +33,11 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 import numpy.typing as npt
 
 from app.engine.atmosphere import G0_MPS2, table_density_kg_m3
+from app.engine.jit import njit
 from app.engine.wind import table_wind
 
 NY = 20
@@ -89,7 +89,7 @@ NS = 14
 _GRAVITY_UP_MPS2 = -G0_MPS2
 
 
-@nb.njit(cache=True)
+@njit
 def stage_drag_area_m2(stage: npt.NDArray[np.float64], since_trigger_s: float) -> float:
     """Drag area (m^2) of a stage at a time since its trigger: inflate, hold reefed, disreef (linear ramps)."""
     t_inf = stage[S_INFLATION_S]
@@ -111,13 +111,13 @@ def stage_drag_area_m2(stage: npt.NDArray[np.float64], since_trigger_s: float) -
     return full
 
 
-@nb.njit(cache=True)
+@njit
 def canopy_radius_m(drag_area_m2: float) -> float:
     """Inflated canopy radius (m) from the drag area, R = sqrt(CdS / (1.4 pi)) (RocketPy's relation)."""
     return math.sqrt(drag_area_m2 / (1.4 * math.pi))
 
 
-@nb.njit(cache=True)
+@njit
 def canopy_added_mass(
     added_mass_coeff: float, transverse_ratio: float, density_kg_m3: float, drag_area_m2: float
 ) -> tuple[float, float, float]:
@@ -133,7 +133,7 @@ def canopy_added_mass(
     return a11, a33, 0.2 * a33 * radius * radius
 
 
-@nb.njit(cache=True)
+@njit
 def quat_to_dcm(q: npt.NDArray[np.float64], C: npt.NDArray[np.float64]) -> None:
     """Fill C (3x3) with the body->world rotation of the unit quaternion q = (w, x, y, z)."""
     w, x, y, z = q[0], q[1], q[2], q[3]
@@ -150,7 +150,7 @@ def quat_to_dcm(q: npt.NDArray[np.float64], C: npt.NDArray[np.float64]) -> None:
     C[2, 2] = 1.0 - s * (x * x + y * y)
 
 
-@nb.njit(cache=True)
+@njit
 def _mul(C: npt.NDArray[np.float64], v0: float, v1: float, v2: float) -> tuple[float, float, float]:
     return (
         C[0, 0] * v0 + C[0, 1] * v1 + C[0, 2] * v2,
@@ -159,7 +159,7 @@ def _mul(C: npt.NDArray[np.float64], v0: float, v1: float, v2: float) -> tuple[f
     )
 
 
-@nb.njit(cache=True)
+@njit
 def _dcm(
     w: float, x: float, y: float, z: float
 ) -> tuple[float, float, float, float, float, float, float, float, float]:
@@ -178,7 +178,7 @@ def _dcm(
     )
 
 
-@nb.njit(cache=True)
+@njit
 def solve_hinge_system(
     s_iso: float,
     s_axis: float,
@@ -222,7 +222,7 @@ def solve_hinge_system(
     return True, x0, x1, x2
 
 
-@nb.njit(cache=True)
+@njit
 def capsule_com(y: npt.NDArray[np.float64], cg_m: float) -> tuple[float, float, float, float, float, float]:
     """Capsule centre-of-mass position (east, north, up; m) and velocity (m/s) from the state."""
     w, x, yq, z = y[6], y[7], y[8], y[9]
@@ -248,7 +248,7 @@ def capsule_com(y: npt.NDArray[np.float64], cg_m: float) -> tuple[float, float, 
     return y[0] + cg_m * c0, y[1] + cg_m * c1, y[2] + cg_m * c2, ve, vn, vu
 
 
-@nb.njit(cache=True)
+@njit
 def rhs(
     t: float,
     y: npt.NDArray[np.float64],
@@ -466,7 +466,7 @@ def rhs(
     return True
 
 
-@nb.njit(cache=True)
+@njit
 def _quat_rate(
     y: npt.NDArray[np.float64], i: int, w0: float, w1: float, w2: float, dy: npt.NDArray[np.float64]
 ) -> None:
@@ -478,7 +478,7 @@ def _quat_rate(
     dy[i + 3] = 0.5 * (qw * w2 + qx * w1 - qy * w0)
 
 
-@nb.njit(cache=True)
+@njit
 def mechanical_energy_j(
     y: npt.NDArray[np.float64],
     P: npt.NDArray[np.float64],

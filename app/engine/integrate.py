@@ -67,6 +67,7 @@ from app.engine.dynamics import (
     rhs,
     stage_drag_area_m2,
 )
+from app.engine.jit import njit
 from app.engine.rosenbrock import ND, dynamic_jacobian, factorise, spectral_radius, w_step, workspace
 from app.engine.wind import NW, fill_wind_table
 
@@ -161,14 +162,14 @@ _K1, _K2, _K3, _K4, _K5, _K6, _K7, _YTMP, _YNEW, _SCALE, _ERR = range(11)
 _NWORK = 11
 
 
-@nb.njit(cache=True)
+@njit
 def _hermite(p0: float, d0: float, p1: float, d1: float, h: float, s: float) -> float:
     s2 = s * s
     s3 = s2 * s
     return (2 * s3 - 3 * s2 + 1) * p0 + (s3 - 2 * s2 + s) * h * d0 + (-2 * s3 + 3 * s2) * p1 + (s3 - s2) * h * d1
 
 
-@nb.njit(cache=True)
+@njit
 def _crossing_fraction(z0: float, vz0: float, z1: float, vz1: float, h: float, level: float) -> float:
     """Fraction s in [0, 1] of the step at which the Hermite altitude passes `level` downwards."""
     lo = 0.0
@@ -182,7 +183,7 @@ def _crossing_fraction(z0: float, vz0: float, z1: float, vz1: float, h: float, l
     return 0.5 * (lo + hi)
 
 
-@nb.njit(cache=True)
+@njit
 def _error_norm(w: npt.NDArray[np.float64], y: npt.NDArray[np.float64], rtol: float) -> float:
     """RMS of err / (scale + rtol max(|y|, |y_new|)) over the state (NaN if any term is)."""
     acc = 0.0
@@ -193,7 +194,7 @@ def _error_norm(w: npt.NDArray[np.float64], y: npt.NDArray[np.float64], rtol: fl
     return math.sqrt(acc / NY)
 
 
-@nb.njit(cache=True)
+@njit
 def _dopri5_step(
     t: float,
     h: float,
@@ -243,7 +244,7 @@ def _dopri5_step(
     return ok
 
 
-@nb.njit(cache=True)
+@njit
 def integrate_one(
     y0: npt.NDArray[np.float64],
     t0: float,
@@ -556,7 +557,7 @@ def integrate_one(
             h *= fac
 
 
-@nb.njit(cache=True)
+@njit
 def _drag_area_phase(stage: npt.NDArray[np.float64], since_trigger_s: float) -> tuple[float, bool]:
     """Next corner of a stage's drag-area ramp after `since_trigger_s` (s since the trigger; inf if
     none), and whether the drag area is constant now (reefed hold or fully open)."""
@@ -573,7 +574,7 @@ def _drag_area_phase(stage: npt.NDArray[np.float64], since_trigger_s: float) -> 
     return math.inf, True
 
 
-@nb.njit(cache=True)
+@njit
 def _run_rows(
     i: int,
     Y0: npt.NDArray[np.float64],
@@ -619,7 +620,7 @@ def _run_rows(
     calls[i] = nc
 
 
-@nb.njit(cache=True, parallel=True)
+@njit(parallel=True)
 def integrate_batch(
     Y0: npt.NDArray[np.float64],
     T0: npt.NDArray[np.float64],
@@ -667,7 +668,7 @@ def integrate_batch(
     return crossings, status, steps, calls, counters
 
 
-@nb.njit(cache=True)
+@njit
 def integrate_serial(
     Y0: npt.NDArray[np.float64],
     T0: npt.NDArray[np.float64],

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 import numpy.typing as npt
 
@@ -39,6 +38,7 @@ from app.engine.dynamics import (
     Y_PARACHUTE_RATE_RADPS,
     rhs,
 )
+from app.engine.jit import njit
 
 ND = 9
 """Dynamic rows of the state: hinge velocity (3), capsule rate (3), parachute rate (3)."""
@@ -98,7 +98,7 @@ _U1, _U2, _U3, _U4, _YT, _F, _Z = range(7)
 NWORK = 7
 
 
-@nb.njit(cache=True)
+@njit
 def workspace() -> tuple[
     npt.NDArray[np.float64],
     npt.NDArray[np.float64],
@@ -122,7 +122,7 @@ def workspace() -> tuple[
     )
 
 
-@nb.njit(cache=True)
+@njit
 def lu_factor(A: npt.NDArray[np.float64], piv: npt.NDArray[np.int64]) -> bool:
     """LU with partial pivoting in place (row swaps in piv, the reciprocal of U's diagonal stored on
     the diagonal); False if singular."""
@@ -154,7 +154,7 @@ def lu_factor(A: npt.NDArray[np.float64], piv: npt.NDArray[np.int64]) -> bool:
     return True
 
 
-@nb.njit(cache=True)
+@njit
 def lu_solve(LU: npt.NDArray[np.float64], piv: npt.NDArray[np.int64], b: npt.NDArray[np.float64]) -> None:
     """Solve with `lu_factor`'s output; b (length n) overwritten by the solution."""
     n = LU.shape[0]
@@ -176,7 +176,7 @@ def lu_solve(LU: npt.NDArray[np.float64], piv: npt.NDArray[np.int64], b: npt.NDA
         b[i] = acc * LU[i, i]
 
 
-@nb.njit(cache=True)
+@njit
 def dynamic_jacobian(
     t: float,
     y: npt.NDArray[np.float64],
@@ -212,7 +212,7 @@ def dynamic_jacobian(
     return True
 
 
-@nb.njit(cache=True)
+@njit
 def factorise(
     h: float,
     y: npt.NDArray[np.float64],
@@ -306,7 +306,7 @@ def factorise(
     return True
 
 
-@nb.njit(cache=True)
+@njit
 def solve(
     h: float,
     GT: npt.NDArray[np.float64],
@@ -340,7 +340,7 @@ def solve(
         u[_DYN[r]] = zs[r]
 
 
-@nb.njit(cache=True)
+@njit
 def w_matvec(
     y: npt.NDArray[np.float64], Jd: npt.NDArray[np.float64], v: npt.NDArray[np.float64], out: npt.NDArray[np.float64]
 ) -> None:
@@ -365,7 +365,7 @@ def w_matvec(
         out[_DYN[r]] = acc
 
 
-@nb.njit(cache=True)
+@njit
 def spectral_radius(
     y: npt.NDArray[np.float64], Jd: npt.NDArray[np.float64], v: npt.NDArray[np.float64], u: npt.NDArray[np.float64]
 ) -> float:
@@ -389,7 +389,7 @@ def spectral_radius(
     return math.exp(log_growth / 8.0)
 
 
-@nb.njit(cache=True)
+@njit
 def w_step(
     t: float,
     h: float,

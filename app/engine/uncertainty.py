@@ -12,7 +12,6 @@ import functools
 import math
 from dataclasses import dataclass
 
-import numba as nb
 import numpy as np
 import numpy.typing as npt
 
@@ -58,6 +57,7 @@ from app.engine.dynamics import (
     Y_HINGE_VELOCITY_MPS,
     Y_PARACHUTE_QUATERNION,
 )
+from app.engine.jit import njit
 from app.engine.wind import wind_components_mps
 
 FloatArray = npt.NDArray[np.float64]
@@ -104,7 +104,7 @@ def _profile_table(altitudes_m: tuple[float, ...], density_kg_m3: tuple[float, .
     return density_table(altitudes_m, density_kg_m3)
 
 
-@nb.njit(cache=True)
+@njit
 def _body_quaternion(d0: float, d1: float, d2: float) -> tuple[float, float, float, float]:
     """Unit quaternion (w, x, y, z) turning body x onto the unit vector d, body y kept horizontal
     (Shepperd's method on the rotation whose columns are the body axes in the world frame)."""
@@ -140,7 +140,7 @@ def _body_quaternion(d0: float, d1: float, d2: float) -> tuple[float, float, flo
     return q[0] / n, q[1] / n, q[2] / n, q[3] / n
 
 
-@nb.njit(cache=True)
+@njit
 def _deployment_states(
     east_m: FloatArray,
     north_m: FloatArray,

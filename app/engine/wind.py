@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 import numpy.typing as npt
+
+from app.engine.jit import njit
 
 
 def wind_components_mps(
@@ -34,7 +35,7 @@ W_DNORTH_DH = 4
 NW = 5
 
 
-@nb.njit(cache=True)
+@njit
 def fill_wind_table(
     table_altitude_m: npt.NDArray[np.float64],
     table_east_mps: npt.NDArray[np.float64],
@@ -67,7 +68,7 @@ def fill_wind_table(
     out[W_DNORTH_DH, n - 1] = 0.0
 
 
-@nb.njit(cache=True)
+@njit
 def table_wind(altitude_m: float, W: npt.NDArray[np.float64]) -> tuple[float, float, float, float]:
     """Wind (m/s) and its altitude gradient (1/s) from a prepared table (`fill_wind_table`).
 
@@ -96,7 +97,7 @@ def table_wind(altitude_m: float, W: npt.NDArray[np.float64]) -> tuple[float, fl
     )
 
 
-@nb.njit(cache=True)
+@njit
 def wind_at(
     altitude_m: float,
     table_altitude_m: npt.NDArray[np.float64],

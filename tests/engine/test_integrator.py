@@ -305,3 +305,18 @@ def test_a_day_profile_in_the_case_becomes_the_density_table() -> None:
     )  # type: ignore[arg-type]
     np.testing.assert_allclose(table.at(np.array(z)), rho, rtol=1e-12)
     assert density_table_for(load_case("ce5")) is standard_density_table()
+
+
+def test_the_compilation_cache_key_covers_every_compiled_module() -> None:
+    # numba checks only a function's own file; the engine keys its cache on all of these instead
+    # (app/engine/jit.py), so a module that compiles but is missing here could run stale code.
+    from pathlib import Path
+
+    import numba.core.config
+
+    from app.engine import jit
+
+    package = Path(jit.__file__).parent
+    compiled = {p.name for p in package.rglob("*.py") if "from app.engine.jit import njit" in p.read_text()}
+    assert compiled == set(jit.JIT_MODULES)
+    assert numba.core.config.CACHE_DIR.endswith(f"engine-{jit._source_key()}")
