@@ -15,8 +15,11 @@ from importlib import metadata
 from pathlib import Path
 
 #: Distributions that are not the product's dependencies: this project itself (installed editable
-#: from the checkout, not from the lock).
-NOT_LOCKED = frozenset({"reachable-tubes"})
+#: from the checkout, not from the lock), and pip, the installer that the venv brings. The service lock
+#: does not name pip (nothing imports it), and calling it "not in the lock" made scripts/setup uninstall
+#: the very pip it installs the project with (a fresh `./scripts/serve` died on "No module named pip").
+#: A lock that does pin pip (dev.lock, for pip-tools) still has its version checked.
+NOT_LOCKED = frozenset({"reachable-tubes", "pip"})
 
 _PIN = re.compile(r"^([A-Za-z0-9][A-Za-z0-9._-]*)(?:\[[^\]]*\])?==([^\s;\\]+)")
 

@@ -46,6 +46,16 @@ def test_drift_check_sees_every_kind_of_difference() -> None:
     assert not any("reachable-tubes" in p for p in problems)  # the project itself is editable
 
 
+def test_the_installer_is_never_called_extra() -> None:
+    """service.lock names no pip; set-up must not uninstall the pip it then installs the project with."""
+    service = lockcheck.read_lock(SERVICE_LOCK)
+    assert "pip" not in service
+    assert lockcheck.drift(service, {**service, "pip": "23.2.1"}) == []
+    # ...while a lock that pins pip (the dev lock, for pip-tools) still has its version checked.
+    dev = lockcheck.read_lock(DEV_LOCK)
+    assert any(p.startswith("version: pip") for p in lockcheck.drift(dev, {**dev, "pip": "0.1"}))
+
+
 @pytest.mark.parametrize(("lock", "groups"), [(SERVICE_LOCK, [None]), (DEV_LOCK, [None, "dev"])])
 def test_every_declared_dependency_is_pinned_within_its_range(lock: Path, groups: list[str | None]) -> None:
     """A lock older than pyproject.toml (a dependency added or a range moved) fails here."""

@@ -25,6 +25,28 @@ def open_job(pg: Any, server: LiveServer, job_id: str) -> None:
     pg.goto(f"{server.url}/#job={job_id}")
     pg.wait_for_selector("body[data-ready='1']")
     pg.wait_for_function("document.getElementById('message').textContent.includes('Showing job')")
+    wait_map_still(pg)
+
+
+# The view keeps moving for a while after "Showing job": fitBounds animates, and a loaded machine
+# renders those frames late. A pixel worked out mid-animation points elsewhere a frame later, so every
+# read-off test first waits for a view that stays the same (centre, zoom, container size) over a
+# dozen frames with no zoom or pan animation running.
+_STILL_JS = """() => new Promise((resolve) => {
+  const m = TubesApp.state.map; let last = "", same = 0;
+  const tick = () => {
+    const c = m.getCenter(), s = m.getSize();
+    const key = [c.lat, c.lng, m.getZoom(), s.x, s.y].join(",");
+    const moving = m._animatingZoom || (m._panAnim && m._panAnim._inProgress);
+    if (key === last && !moving) { same += 1; } else { same = 0; last = key; }
+    if (same >= 12) { resolve(true); } else { requestAnimationFrame(tick); }
+  };
+  tick();
+})"""
+
+
+def wait_map_still(pg: Any) -> None:
+    pg.evaluate(_STILL_JS)
 
 
 def rings(result: dict[str, Any]) -> list[dict[str, Any]]:
