@@ -54,7 +54,7 @@ function ringsAt(latlng) {
 
 export function addClickToCopy(map) {
   map.on("click", async function (e) {
-    if (state.measuring) return;
+    if (state.measuring || document.body.hasAttribute("data-drawing")) return;
     showCursor(e.latlng);  // on a phone there is no hover: a tap says where
     var lon = wrapLon(e.latlng.lng), p = fmtLatLon(e.latlng.lat, lon);
     var inside = ringsAt(e.latlng);

@@ -5,6 +5,7 @@
 import { state, say } from "./state.js";
 import { API, apiKey, problemsOf, reason, request, jobIdOf } from "./api.js";
 import { $, el, fmtDuration, fmtInt, parseList } from "./util.js";
+import { dayFieldFor, readDayInputs } from "./dayinputs.js";
 
 // The paper's five altitudes (section 5.1; app/engine/reach/settings.py PAPER_ALTITUDES_M): the
 // default rings, down to the ground, which is the landing footprint a team needs first.
@@ -90,6 +91,8 @@ export function fieldFor(loc) {
   var l = loc.slice();
   if (l[0] === "kind") return $("job-kind");
   if (l[0] !== "spec") return null;
+  var day = dayFieldFor(l);
+  if (day) return day;
   if (l[1] === "wind") {
     return { altitudes_m: $("wind-altitudes"), speed_mps: $("wind-speed"), direction_from_deg: $("wind-direction") }[l[2]]
       || (l.length === 2 ? $("wind-speed") : null);
@@ -196,6 +199,7 @@ export function readForm() {
     if (v === undefined) delete job[f[0]]; else job[f[0]] = v;
   });
   if (chosen.length) job.parameters = chosen; else delete job.parameters;
+  readDayInputs(spec, job, bad);
   if (Object.keys(job).length) spec.job = job; else delete spec.job;
   return { body: { kind: kind, spec: spec }, problems: problems };
 }

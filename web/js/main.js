@@ -20,6 +20,7 @@ import {
   addClickToCopy, addCursorReadout, addMeasureTool, addNorthArrow, addScaleBars, setPanelFolded,
 } from "./controls.js";
 import { loadCase, scheduleEstimate, setKindLabel, submitForm } from "./form.js";
+import { setUpDayInputs } from "./dayinputs.js";
 import { openJob, poll, renderJobs, startClock, waitFor } from "./jobs.js";
 import { interpolateRing, ringArea, distanceBearing } from "./geo.js";
 import { showResult } from "./layers.js";
@@ -91,6 +92,7 @@ async function start() {
   else say("Could not read the map settings (" + reason(cfg) + "); showing no basemap.", "error");
   setUpMap();
   setUpPanelFold();
+  setUpDayInputs();
 
   try { $("api-key").value = sessionStorage.getItem("tubes-api-key") || ""; } catch (_) { /* private mode */ }
   var contrast = false;
