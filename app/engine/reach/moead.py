@@ -1,15 +1,16 @@
-"""The MOEA/D driver: pymoo runs driven by ask/tell in lock step over one simulation archive per
-process (:func:`solve_subproblems`, :func:`solve_subproblem`)."""
+"""The MOEA/D driver: MOEA/D runs (pymoo's algorithm on plain arrays, moead_loop.py) driven by
+ask/tell in lock step over one simulation archive per process (:func:`solve_subproblems`,
+:func:`solve_subproblem`)."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from app.engine.reach.model import DescentModel, FloatArray, Progress, _simulate
+from app.engine.reach.moead_loop import MoeadLoop
 from app.engine.reach.subproblem import Subproblem, SubproblemResult
 from app.engine.tube import boundary_candidates, frame_objectives
 
@@ -92,13 +93,6 @@ class _Run:
     """One MOEA/D run (a subproblem) driven by ask/tell, its evaluations looked up in the archive."""
 
     def __init__(self, sub: Subproblem, archive: _Archive) -> None:
-        from pymoo.algorithms.moo.moead import MOEAD
-        from pymoo.core.evaluator import Evaluator
-        from pymoo.core.problem import Problem
-        from pymoo.decomposition.tchebicheff import Tchebicheff
-        from pymoo.operators.crossover.sbx import SBX
-        from pymoo.operators.mutation.pm import PM
-        from pymoo.operators.sampling.rnd import FloatRandomSampling
         from pymoo.util.ref_dirs import get_reference_directions
 
         self.sub = sub
@@ -108,35 +102,27 @@ class _Run:
         self.simulations = 0
         self.n_failed = 0
         self.seed_rows = np.zeros(0, dtype=np.int64)
-        run = self
-
-        class QuadrantProblem(Problem):
-            def _evaluate(self, X: FloatArray, out: dict[str, Any], *args: Any, **kwargs: Any) -> None:
-                out["F"] = run.objectives(X)
-
-        self.problem = QuadrantProblem(n_var=len(sub.columns), n_obj=2, xl=np.array(sub.lower), xu=np.array(sub.upper))
         ref_dirs = get_reference_directions("uniform", 2, n_partitions=sub.population - 1)
-        initial: Any = FloatRandomSampling()
+        initial: FloatArray | None = None
         if sub.seed_u:
             seeds = np.array(sub.seed_u, dtype=np.float64)
             self.seed_rows = archive.preload(
                 self.full_u(seeds), np.array(sub.seed_east_m, dtype=np.float64), np.array(sub.seed_north_m)
             )
             initial = self._seeded_population(seeds, ref_dirs)
-        self.algorithm = MOEAD(
+        # pymoo's MOEAD(ref_dirs, n_neighbors, Tchebicheff(), prob_neighbor_mating, SBX(prob=1.0,
+        # eta), PM(eta), seed) on plain arrays: the same offspring bit for bit (moead_loop.py).
+        self.algorithm = MoeadLoop(
+            np.array(sub.lower),
+            np.array(sub.upper),
             ref_dirs,
             n_neighbors=sub.n_neighbors,
-            decomposition=Tchebicheff(),
             prob_neighbor_mating=sub.prob_neighbor_mating,
-            crossover=SBX(prob=1.0, eta=sub.sbx_eta),
-            mutation=PM(eta=sub.pm_eta),
-            sampling=initial,
+            sbx_eta=sub.sbx_eta,
+            pm_eta=sub.pm_eta,
             seed=sub.seed,
+            initial_x=initial,
         )
-        # The run ends by our evaluation count; pymoo's own termination must never stop it first.
-        self.algorithm.setup(self.problem, termination=("n_gen", 10**9))
-        self.evaluator = Evaluator()
-        self.pending: Any = None
 
     @property
     def done(self) -> bool:
@@ -192,25 +178,13 @@ class _Run:
         bad = ~(np.isfinite(f1) & np.isfinite(f2))
         return -np.column_stack([np.where(bad, 0.0, f1), np.where(bad, 0.0, f2)]), bad
 
-    def objectives(self, X: FloatArray) -> FloatArray:
-        """pymoo F of decision vectors already simulated (looked up in the archive)."""
-        rows, _ = self.archive.rows(self.full_u(np.atleast_2d(X)))
-        F, bad = self._objectives_of_rows(rows)
-        self.n_failed += int(bad.sum())
-        return F
-
     def ask(self) -> FloatArray:
-        from pymoo.core.individual import Individual
-
-        off = self.algorithm.ask()
-        self.pending = off
-        X = np.atleast_2d(off.X if isinstance(off, Individual) else off.get("X"))
-        return np.asarray(X, dtype=np.float64)
+        return self.algorithm.ask()
 
     def tell(self, X: FloatArray, rows: NDArray[np.int64], new: NDArray[np.bool_]) -> None:
-        self.evaluator.eval(self.problem, self.pending)
-        self.algorithm.tell(infills=self.pending)
-        self.pending = None
+        F, bad = self._objectives_of_rows(rows)
+        self.n_failed += int(bad.sum())
+        self.algorithm.tell(F)
         self.rows.append(rows)
         self.evaluations += len(rows)
         self.simulations += int(new.sum())
@@ -227,7 +201,6 @@ class _Run:
             )
             keep[idx] = True
         U = self.archive.u[rows[keep]]
-        pop = self.algorithm.pop
         return SubproblemResult(
             subproblem=sub,
             evaluations=self.evaluations,
@@ -236,8 +209,8 @@ class _Run:
             candidates_u=U[:, list(sub.columns)],
             candidates_east_m=east[keep],
             candidates_north_m=north[keep],
-            front_u=np.asarray(pop.get("X"), dtype=np.float64),
-            front_objectives_m=-np.asarray(pop.get("F"), dtype=np.float64),
+            front_u=self.algorithm.X.copy(),
+            front_objectives_m=-self.algorithm.F,
         )
 
 
