@@ -105,13 +105,11 @@ def run(case: Any, job: dict[str, Any], workers: int | None, label: str, save: P
 
 def reassemble(case: Any, directory: Path, label: str) -> dict[float, float]:
     """Ring areas per altitude of a saved run (re-assembled from its subproblem results, no MC)."""
-    from dataclasses import replace
-
     from app.engine.reach import SubproblemResult, TubeSettings, assemble_tube
 
     settings = TubeSettings.from_dict(json.loads((directory / f"{label}_settings.json").read_text()))
     results = [SubproblemResult.from_dict(d) for d in json.loads((directory / f"{label}_results.json").read_text())]
-    tube = assemble_tube(case, replace(settings, mc_n=0), results)
+    tube = assemble_tube(case, settings.model_copy(update={"mc_n": 0}), results)
     return {m.altitude_m: m.ring_area_m2 for m in tube.altitude_metrics}
 
 
