@@ -1,5 +1,6 @@
 /* The job list (status, progress, cost, elapsed time, ETA, Cancel), polling, and opening a job. */
 
+import { stopFollowing } from "./track.js";
 import { state, say } from "./state.js";
 import { API, apiKey, jobIdOf, reason, request } from "./api.js";
 import { showResult } from "./layers.js";
@@ -188,6 +189,7 @@ export function waitFor(id) {
 
 /** Open a job on the map, or say plainly why it cannot be shown (yet). */
 export async function openJob(id, known) {
+  stopFollowing();  // a job opened by hand ends following a track
   id = String(id).trim();
   if (!id) { say("Enter a job id to open.", "error"); return; }
   var job = known;

@@ -21,6 +21,7 @@ import {
 } from "./controls.js";
 import { loadCase, scheduleEstimate, setKindLabel, submitForm } from "./form.js";
 import { setUpDayInputs } from "./dayinputs.js";
+import { followTrack } from "./track.js";
 import { openJob, poll, renderJobs, startClock, waitFor } from "./jobs.js";
 import { interpolateRing, ringArea, distanceBearing } from "./geo.js";
 import { showResult } from "./layers.js";
@@ -111,13 +112,15 @@ async function start() {
   $("job-kind").addEventListener("change", setKindLabel);
   setKindLabel();
   $("open-form").onsubmit = function (e) { e.preventDefault(); openJob($("open-id").value); };
+  $("follow-button").onclick = function () { followTrack($("open-id").value); };
   $("refresh-jobs").onclick = function () { poll(); };
   ["download-geojson", "download-kml", "download-czml", "open-maphtml"].forEach(function (id) { $(id).onclick = download; });
   startClock();
 
-  var hash = /^#job=(.+)$/.exec(location.hash);
+  var hash = /^#job=(.+)$/.exec(location.hash), trackHash = /^#track=(.+)$/.exec(location.hash);
   await Promise.all([loadCase(), poll()]);
   if (hash) openJob(decodeURIComponent(hash[1]));
+  else if (trackHash) followTrack(decodeURIComponent(trackHash[1]));
   document.body.setAttribute("data-ready", "1");  // lets tests (and people) know start-up is done
 }
 
