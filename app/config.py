@@ -70,7 +70,16 @@ class Settings(BaseSettings):
     )
     events_keepalive_s: float = Field(default=15.0, gt=0, description="Comment line sent on a quiet event stream.")
 
-    heartbeat_interval_s: float = Field(default=5.0, gt=0)
+    heartbeat_interval_s: float = Field(
+        default=5.0, gt=0, description="How often a running job's heartbeat is written (at most a third of the timeout)."
+    )
+    paced_work_s: float = Field(
+        default=1.0,
+        ge=0,
+        le=60,
+        description="Seconds of engine work between two checks of a running job for cancel, progress and "
+        "heartbeat (batches are cut to this from the measured rate); 0 = the engine's own batches.",
+    )
     heartbeat_timeout_s: float = Field(default=60.0, gt=0, description="Running job presumed dead after.")
     sweep_interval_s: float = Field(default=10.0, ge=0, description="0 disables the sweeper.")
     max_attempts: int = Field(default=3, ge=1, description="Runs of one job before it is failed.")
@@ -93,12 +102,35 @@ class Settings(BaseSettings):
     )
     worker_concurrency: int | None = Field(default=None, ge=1)
     tube_part_size: int = Field(default=1, ge=1, le=64, description="Tube subproblems per Celery task.")
+    webhook_allowed_hosts: Annotated[list[str], NoDecode] = Field(
+        default_factory=list,
+        description="Comma-separated hosts a job's webhook may call: exact names or addresses, or `*.example.org` "
+        "for its subdomains; empty = webhooks are refused.",
+    )
+    webhook_allowed_networks: Annotated[list[str], NoDecode] = Field(
+        default_factory=list,
+        description="Comma-separated networks (CIDR) a webhook host may resolve to although they are not public "
+        "(loopback, private, link-local); by default only public addresses are called.",
+    )
+    webhook_secrets: Annotated[list[str], NoDecode] = Field(
+        default_factory=list,
+        description="Comma-separated `team:secret` entries: the key each team's webhook bodies are signed with "
+        "(HMAC-SHA256); a team without one cannot submit a webhook.",
+    )
+    webhook_max_attempts: int = Field(default=6, ge=1, le=20, description="Deliveries tried per event before giving up.")
+    webhook_backoff_s: float = Field(
+        default=2.0, gt=0, le=3600, description="Wait before the first retry; doubled after every failed attempt."
+    )
+    webhook_timeout_s: float = Field(default=10.0, gt=0, le=120, description="Time allowed for one delivery.")
     tile_url: str = Field(
         default="https://tile.openstreetmap.org/{z}/{x}/{y}.png",
         description="Basemap tile URL template of the map page; empty = no basemap (grid and scale bar only).",
     )
 
-    @field_validator("api_keys", "cors_origins", mode="before")
+    @field_validator(
+        "api_keys", "cors_origins", "webhook_allowed_hosts", "webhook_allowed_networks", "webhook_secrets",
+        mode="before",
+    )
     @classmethod
     def _lists_from_commas(cls, value: Any) -> Any:
         return _split_commas(value)
@@ -115,6 +147,39 @@ class Settings(BaseSettings):
         for entry in value:
             parse_key_entry(entry)  # raises ValueError naming the problem (never the key)
         return value
+
+    @field_validator("webhook_allowed_networks")
+    @classmethod
+    def _networks(cls, value: list[str]) -> list[str]:
+        import ipaddress
+
+        for entry in value:
+            ipaddress.ip_network(entry, strict=False)  # ValueError naming the entry
+        return value
+
+    @field_validator("webhook_secrets")
+    @classmethod
+    def _secrets(cls, value: list[str]) -> list[str]:
+        for entry in value:
+            team, sep, secret = entry.partition(":")
+            if not sep or not _TEAM_NAME.fullmatch(team) or len(secret) < 16:
+                # Never echo the entry: it holds a secret.
+                raise ValueError("a webhook secret entry is team:secret, the secret at least 16 characters")
+        return value
+
+    def webhook_secret(self, team: str) -> str | None:
+        """The secret ``team``'s webhook bodies are signed with (None: the team has none)."""
+        for entry in self.webhook_secrets:
+            name, _, secret = entry.partition(":")
+            if name == team:
+                return secret
+        return None
+
+    @property
+    def job_heartbeat_s(self) -> float:
+        """How often a running job (or part) writes its heartbeat: the configured interval, but at
+        least three beats per timeout, so that one late beat never makes a live job look dead."""
+        return min(self.heartbeat_interval_s, self.heartbeat_timeout_s / 3)
 
     @property
     def embedded(self) -> bool:

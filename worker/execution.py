@@ -20,6 +20,7 @@ from app.schemas.jobs import JobStatus
 from app.spec import Case, CaseError
 from app.store import ASSEMBLY_STAGE, FANOUT_STAGE, JobRecord, is_outage
 from worker.context import WorkerContext
+from worker.pacing import paced
 from worker.progress import JobCancelledError, JobMonitor
 from worker.runners import run_local
 
@@ -50,8 +51,8 @@ def execute_job(ctx: WorkerContext, app: Celery, job_id: str, hostname: str) -> 
         resolved = ResolvedJob.from_stored(job.spec, job.kind, job.budget)
         if isinstance(resolved.settings, TubeSettings):
             return _start_tube(ctx, app, job, resolved.case, resolved.settings)
-        with JobMonitor(store, job_id, interval_s=settings.heartbeat_interval_s) as monitor:
-            outcome = run_local(resolved, monitor.progress)
+        with JobMonitor(store, job_id, interval_s=settings.job_heartbeat_s) as monitor:
+            outcome = run_local(resolved, monitor.progress, settings.paced_work_s)
         store.succeed(job_id, outcome.result, summary=outcome.summary, simulations_used=outcome.simulations)
         return "succeeded"
     except JobCancelledError:
@@ -68,7 +69,7 @@ def _start_tube(ctx: WorkerContext, app: Celery, job: JobRecord, case: Case, tub
     from app.engine.reach import plan_tube
 
     store, settings = ctx.store, ctx.settings
-    with JobMonitor(store, job.id, interval_s=settings.heartbeat_interval_s, weight=PLAN_SHARE) as monitor:
+    with JobMonitor(store, job.id, interval_s=settings.job_heartbeat_s, weight=PLAN_SHARE) as monitor:
         monitor.progress(0.0, "plan")
         subs = plan_tube(case, tube_settings)
         monitor.progress(1.0, "plan")
@@ -107,10 +108,11 @@ def execute_part(
         case = ResolvedJob.from_stored(store.get_spec(job_id), "tube").case
         subs = [Subproblem.from_dict(d) for d in payload]
         with JobMonitor(
-            store, job_id, interval_s=settings.heartbeat_interval_s, part=idx,
+            store, job_id, interval_s=settings.job_heartbeat_s, part=idx,
             base=PLAN_SHARE, weight=PARTS_SHARE, stage=FANOUT_STAGE,
         ) as monitor:  # fmt: skip
-            results = solve_subproblems(case, subs, monitor.progress)
+            model = paced(case, monitor.pulse, settings.paced_work_s)  # a generation in timed pieces
+            results = solve_subproblems(model, subs, monitor.progress)
         store.save_part(job_id, idx, [r.to_dict() for r in results])
     except JobCancelledError:
         return "cancelled"
@@ -145,10 +147,11 @@ def execute_assembly(ctx: WorkerContext, job_id: str) -> str:
             raise CaseError("resolved.settings", f"a {resolved.kind.value} job has no tube to assemble")
         results = [SubproblemResult.from_dict(d) for idx in sorted(by_part) for d in by_part[idx]]
         with JobMonitor(
-            store, job_id, interval_s=settings.heartbeat_interval_s,
+            store, job_id, interval_s=settings.job_heartbeat_s,
             base=ASSEMBLY_BASE, weight=1.0 - ASSEMBLY_BASE, stage_prefix=f"{ASSEMBLY_STAGE}: ",
         ) as monitor:  # fmt: skip
-            tube = assemble_tube(case, tube_settings, results, monitor.progress)
+            model = paced(case, monitor.pulse, settings.paced_work_s)  # its Monte Carlo check, in timed pieces
+            tube = assemble_tube(model, tube_settings, results, monitor.progress)
         metrics = tube.metrics()
         store.succeed(
             job_id, tube.to_geojson(case), summary=metrics, simulations_used=int(metrics.get("simulations", 0))

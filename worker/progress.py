@@ -45,13 +45,19 @@ class JobMonitor:
         self.min_report_s = min_report_s
         self.cancelled = False
         self._fraction = 0.0
-        self._stage = stage or "running"
+        # The stage written before the engine names one (an assembly's is its prefix: "assembling").
+        self._stage = stage or stage_prefix.rstrip(": ") or "running"
         self._last_report = 0.0
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
     def __enter__(self) -> JobMonitor:
+        # Beat at once: the claim's heartbeat is already as old as whatever ran since (resolving
+        # the job, importing the engine), and the thread's first beat would come an interval later.
+        if not self._write(self._fraction, self._stage):
+            raise JobCancelledError(self.job_id)
+        self._last_report = time.monotonic()
         self._thread = threading.Thread(target=self._beat, name=f"heartbeat-{self.job_id}", daemon=True)
         self._thread.start()
         return self
@@ -83,9 +89,17 @@ class JobMonitor:
 
     def progress(self, fraction: float, stage: str) -> None:
         """The engine's progress callback: ``fraction`` of this piece done, now in ``stage``."""
+        self._report(fraction, self.fixed_stage or f"{self.stage_prefix}{stage}")
+
+    def pulse(self, _rows_done: int = 0) -> None:
+        """Between two pieces of work (``worker.pacing``): the heartbeat if due, and stop if cancelled."""
+        with self._lock:
+            fraction, stage = self._fraction, self._stage
+        self._report(fraction, stage)
+
+    def _report(self, fraction: float, stage: str) -> None:
         if self.cancelled:
             raise JobCancelledError(self.job_id)
-        stage = self.fixed_stage or f"{self.stage_prefix}{stage}"
         now = time.monotonic()
         with self._lock:
             changed = stage != self._stage

@@ -7,15 +7,13 @@ were stored at submission; nothing is parsed or defaulted here.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
 from app.engine.descent_model import Progress
 from app.preflight import ResolvedJob
 from app.spec import Case, MonteCarloSettings, SensitivitySettings, SimulateSettings
-
-MAX_MC_CHUNK = 2000
+from worker.pacing import paced
 
 
 @dataclass(frozen=True)
@@ -59,13 +57,22 @@ def run_simulate(case: Case, settings: SimulateSettings, progress: Progress) -> 
     return Outcome(feature_collection(features, {"kind": "simulate", **summary}), summary, 1)
 
 
-def run_montecarlo(case: Case, settings: MonteCarloSettings, progress: Progress, budget: int | None) -> Outcome:
+def run_montecarlo(
+    case: Case, settings: MonteCarloSettings, progress: Progress, budget: int | None, paced_s: float = 1.0
+) -> Outcome:
     """Target-shooting Monte Carlo: clouds, hulls and landing statistics per altitude."""
     from app.engine.montecarlo import run_montecarlo as engine_montecarlo
 
     n = settings.n
+
+    def simulated(rows: int) -> None:
+        # The engine's own scale: the nominal rides as row 0, the runs are 95 % of the job.
+        progress(0.95 * min(1.0, rows / (n + 1)), "montecarlo: simulate")
+
     result = engine_montecarlo(
-        case,
+        # Pieces of about paced_s each (worker.pacing): a cancel, the progress and the heartbeat
+        # are seen every second or so whatever n is and however loaded the machine.
+        paced(case, simulated, paced_s),
         n,
         settings.altitudes_m,
         settings.seed,
@@ -73,20 +80,25 @@ def run_montecarlo(case: Case, settings: MonteCarloSettings, progress: Progress,
         design=settings.design,
         parameters=settings.parameters,
         budget=budget,
-        # Batches of at most 2000 runs: progress (and a cancel) is noticed every few seconds even
-        # for a very large n, while each batch still keeps the numba threads busy.
-        chunk=max(256, min(math.ceil(n / 20), MAX_MC_CHUNK)),
     )
     summary = result.to_json(include_points=False)
     return Outcome(result.to_geojson(case), summary, int(summary.get("n_simulations", result.n + 1)))
 
 
-def run_sensitivity(case: Case, settings: SensitivitySettings, progress: Progress, budget: int | None) -> Outcome:
+def run_sensitivity(
+    case: Case, settings: SensitivitySettings, progress: Progress, budget: int | None, paced_s: float = 1.0
+) -> Outcome:
     """Sobol' indices; the result has one Feature without geometry that carries them."""
     from app.engine.sensitivity import run_sobol
 
+    sampled = settings.n * settings.runs_per_base
+
+    def simulated(rows: int) -> None:
+        # The engine's scale: its first call is the nominal alone, then the sampled rows.
+        progress(min(1.0, max(rows - 1, 0) / sampled), "sobol: evaluate")
+
     result = run_sobol(
-        case,
+        paced(case, simulated, paced_s),
         settings.n,
         settings.altitudes_m,
         settings.seed,
@@ -102,13 +114,16 @@ def run_sensitivity(case: Case, settings: SensitivitySettings, progress: Progres
     return Outcome({"type": "FeatureCollection", "features": [feature]}, doc, int(result.n_simulations))
 
 
-def run_local(job: ResolvedJob, progress: Progress) -> Outcome:
-    """Run a job that needs no fan-out (every kind but the tube) in this process."""
+def run_local(job: ResolvedJob, progress: Progress, paced_s: float = 1.0) -> Outcome:
+    """Run a job that needs no fan-out (every kind but the tube) in this process.
+
+    ``paced_s``: seconds of engine work between two progress calls (0: the engine's own batches).
+    """
     s = job.settings
     if isinstance(s, SimulateSettings):
         return run_simulate(job.case, s, progress)
     if isinstance(s, MonteCarloSettings):
-        return run_montecarlo(job.case, s, progress, job.budget)
+        return run_montecarlo(job.case, s, progress, job.budget, paced_s)
     if isinstance(s, SensitivitySettings):
-        return run_sensitivity(job.case, s, progress, job.budget)
+        return run_sensitivity(job.case, s, progress, job.budget, paced_s)
     raise TypeError(f"a {job.kind.value} job is not run locally")
