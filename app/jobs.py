@@ -142,7 +142,13 @@ class JobService:
         idempotency_key: str | None = None,
         request_hash: str | None = None,
     ) -> tuple[JobRecord, bool]:
-        """Store the job (of ``team``) and queue it; returns the record and whether it is new."""
+        """Store the job (of ``team``) and queue it; returns the record and whether it is new.
+
+        Raises CaseError at ``job.webhook.url`` for a webhook this server will not call for ``team``.
+        """
+        from app.webhooks import check_webhook
+
+        check_webhook(checked.webhook, team, self.settings)
         record, created = self.store.create_job(
             str(uuid.uuid4()), kind, checked.stored(), budget=checked.budget, owner=owner, team=team,
             idempotency_key=idempotency_key, request_hash=request_hash,

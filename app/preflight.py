@@ -32,6 +32,7 @@ from app.spec import (
     SensitivitySettings,
     SimulateSettings,
     Spec,
+    Webhook,
     box_problems,
     migrate,
     resolve_altitudes,
@@ -60,6 +61,9 @@ class ResolvedJob(ResolvedModel):
         Most simulations the job may run (None: no cap, a CLI run without ``--budget``).
     simulations : int
         Simulations the job runs at most (the run size the budget was checked against).
+    webhook : Webhook or None
+        Where to POST the job's status at its events (``job.webhook``; checked against the server's
+        allow-list by ``app.webhooks.check_webhook`` when the job is submitted).
     """
 
     spec_version: int = SPEC_VERSION
@@ -67,6 +71,7 @@ class ResolvedJob(ResolvedModel):
     settings: JobSettingsOfKind
     budget: int | None
     simulations: int
+    webhook: Webhook | None = None
 
     @property
     def kind(self) -> JobKind:
@@ -147,7 +152,7 @@ def resolve(kind: JobKind | str, spec: Spec, max_budget: int | None = None) -> R
         problems.extend(nominal_problems(case))  # last: it flies a descent
     if problems:
         raise CaseError.of(problems)
-    return ResolvedJob(case=case, settings=settings, budget=budget, simulations=simulations)
+    return ResolvedJob(case=case, settings=settings, budget=budget, simulations=simulations, webhook=job.webhook)
 
 
 def nominal_problems(case: Case) -> list[Problem]:

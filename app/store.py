@@ -12,6 +12,7 @@ import functools
 import logging
 import re
 import time
+import uuid
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -180,6 +181,53 @@ class WorkerRow(Base):
     pid: Mapped[int] = mapped_column(Integer)
     started_at: Mapped[datetime] = mapped_column(UTCDateTime)
     heartbeat_at: Mapped[datetime] = mapped_column(UTCDateTime, index=True)
+
+
+class DeliveryRow(Base):
+    """One webhook call owed for one event of a job (an outbox row): queued with the state change
+    that caused it, in the same transaction, and sent by a worker (``worker.webhooks``)."""
+
+    __tablename__ = "tubes_webhook_deliveries"
+
+    id: Mapped[str] = mapped_column(String(36), primary_key=True)
+    job_id: Mapped[str] = mapped_column(ForeignKey("tubes_jobs.id", ondelete="CASCADE"), index=True)
+    event: Mapped[str] = mapped_column(String(16))
+    url: Mapped[str] = mapped_column(Text)
+    status: Mapped[str] = mapped_column(String(16), index=True)  # pending | sending | delivered | failed
+    attempts: Mapped[int] = mapped_column(Integer, default=0)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime)
+    next_attempt_at: Mapped[datetime] = mapped_column(UTCDateTime, index=True)
+    lease_until: Mapped[datetime | None] = mapped_column(UTCDateTime)
+    finished_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+    last_attempt_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+    last_status_code: Mapped[int | None] = mapped_column(Integer)
+    last_error: Mapped[str | None] = mapped_column(Text)
+    body: Mapped[str | None] = mapped_column(Text)
+    """The JSON sent, fixed at the first attempt so that every retry carries the same body."""
+
+
+#: The job status that fires each webhook event.
+WEBHOOK_EVENTS = {"running": "started", "succeeded": "succeeded", "failed": "failed", "cancelled": "cancelled"}
+
+
+@dataclass(frozen=True)
+class DeliveryRecord:
+    """A snapshot of one webhook delivery."""
+
+    id: str
+    job_id: str
+    event: str
+    url: str
+    status: str
+    attempts: int
+    created_at: datetime
+    next_attempt_at: datetime
+    finished_at: datetime | None = None
+    last_attempt_at: datetime | None = None
+    last_status_code: int | None = None
+    last_error: str | None = None
+    body: str | None = None
+    team: str | None = None
 
 
 STAGE_NAMES = (
@@ -550,7 +598,26 @@ class JobStore:
             values.setdefault("updated_at", utcnow())
         with self._session() as session:
             res = session.execute(update(JobRow).where(JobRow.id == job_id, *where).values(**values))
-        return bool(res.rowcount)  # type: ignore[attr-defined]
+            changed = bool(res.rowcount)  # type: ignore[attr-defined]
+            event = WEBHOOK_EVENTS.get(str(values.get("status"))) if changed else None
+            if event is not None:
+                self._queue_delivery(session, job_id, event)
+        return changed
+
+    @staticmethod
+    def _queue_delivery(session: Session, job_id: str, event: str) -> None:
+        """Owe the job's webhook a call for ``event`` if it asked for it (same transaction as the change)."""
+        spec = session.execute(select(JobRow.spec).where(JobRow.id == job_id)).scalar_one_or_none()
+        hook = spec.get("webhook") if isinstance(spec, dict) else None
+        if not isinstance(hook, dict) or event not in (hook.get("events") or ()):
+            return
+        now = utcnow()
+        session.add(
+            DeliveryRow(
+                id=str(uuid.uuid4()), job_id=job_id, event=event, url=str(hook["url"]), status="pending",
+                attempts=0, created_at=now, next_attempt_at=now,
+            )
+        )  # fmt: skip
 
     def mark_dispatched(self, job_id: str, task_ids: list[str]) -> None:
         """Record that the job's task was sent now (merging ids: a worker may already have added parts)."""
@@ -979,6 +1046,81 @@ class JobStore:
                         .where(JobPartRow.job_id == job_id, JobPartRow.idx == idx, JobPartRow.status == "pending")
                         .values(received_by=instance, received_at=now)
                     )
+
+
+    # -- webhook deliveries -----------------------------------------------------------------------
+    def take_deliveries(self, *, lease_s: float, limit: int = 20) -> list[DeliveryRecord]:
+        """Claim deliveries that are due (or whose sender died mid-call) for ``lease_s`` seconds each."""
+        now = utcnow()
+        due = ((DeliveryRow.status == "pending") & (DeliveryRow.next_attempt_at <= now)) | (
+            (DeliveryRow.status == "sending") & (DeliveryRow.lease_until < now)
+        )
+        with self._session() as session:
+            ids = list(
+                session.execute(
+                    select(DeliveryRow.id).where(due).order_by(DeliveryRow.next_attempt_at).limit(limit)
+                ).scalars()
+            )
+        taken: list[DeliveryRecord] = []
+        for delivery_id in ids:
+            with self._session() as session:
+                res = session.execute(
+                    update(DeliveryRow)
+                    .where(DeliveryRow.id == delivery_id, due)
+                    .values(
+                        status="sending", lease_until=now + timedelta(seconds=lease_s),
+                        attempts=DeliveryRow.attempts + 1, last_attempt_at=now,
+                    )
+                )  # fmt: skip
+                if not res.rowcount:  # type: ignore[attr-defined]
+                    continue  # another worker took it
+                row = session.execute(
+                    select(DeliveryRow, JobRow.team).join(JobRow, JobRow.id == DeliveryRow.job_id)
+                    .where(DeliveryRow.id == delivery_id)
+                ).one()  # fmt: skip
+                taken.append(_delivery_record(row[0], row[1]))
+        return taken
+
+    def set_delivery_body(self, delivery_id: str, body: str) -> None:
+        with self._session() as session:
+            session.execute(update(DeliveryRow).where(DeliveryRow.id == delivery_id).values(body=body))
+
+    def finish_delivery(
+        self,
+        delivery_id: str,
+        *,
+        delivered: bool,
+        status_code: int | None = None,
+        error: str | None = None,
+        retry_at: datetime | None = None,
+    ) -> None:
+        """Record an attempt: delivered, to be retried at ``retry_at``, or given up (failed)."""
+        values: dict[str, Any] = {"last_status_code": status_code, "last_error": error[:2000] if error else None}
+        if delivered:
+            values.update(status="delivered", finished_at=utcnow(), lease_until=None)
+        elif retry_at is not None:
+            values.update(status="pending", next_attempt_at=retry_at, lease_until=None)
+        else:
+            values.update(status="failed", finished_at=utcnow(), lease_until=None)
+        with self._session() as session:
+            session.execute(update(DeliveryRow).where(DeliveryRow.id == delivery_id).values(**values))
+
+    def deliveries(self, job_id: str) -> list[DeliveryRecord]:
+        """Every webhook delivery of a job, oldest first (without bodies)."""
+        with self._session() as session:
+            rows = session.execute(
+                select(DeliveryRow).where(DeliveryRow.job_id == job_id).order_by(DeliveryRow.created_at)
+            ).scalars().all()  # fmt: skip
+            return [_delivery_record(row, None, body=False) for row in rows]
+
+
+def _delivery_record(row: DeliveryRow, team: str | None, *, body: bool = True) -> DeliveryRecord:
+    return DeliveryRecord(
+        id=row.id, job_id=row.job_id, event=row.event, url=row.url, status=row.status, attempts=row.attempts,
+        created_at=row.created_at, next_attempt_at=row.next_attempt_at, finished_at=row.finished_at,
+        last_attempt_at=row.last_attempt_at, last_status_code=row.last_status_code, last_error=row.last_error,
+        body=row.body if body else None, team=team,
+    )  # fmt: skip
 
 
 def _live_worker(instance: Any, cutoff: datetime) -> Any:

@@ -26,10 +26,12 @@ from app.store import is_outage
 from worker import execution
 from worker.context import context, reset_context
 from worker.liveness import WorkerLiveness
+from worker.webhooks import WebhookSender
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
 _liveness: WorkerLiveness | None = None
+_webhooks: WebhookSender | None = None
 
 
 @worker_init.connect
@@ -40,6 +42,11 @@ def _start_liveness(sender: Any = None, **_: Any) -> None:
     _liveness = WorkerLiveness(settings.store_url, str(getattr(sender, "hostname", None) or "worker"),
                                settings.worker_heartbeat_s)  # fmt: skip
     _liveness.start()
+    global _webhooks
+    # The outbox of webhook calls is sent from here too: off the request path, and without holding
+    # a pool process while a receiver is slow.
+    _webhooks = WebhookSender(settings)
+    _webhooks.start()
 
 
 @task_received.connect
@@ -57,6 +64,8 @@ def _note_receipt(request: Any = None, **_: Any) -> None:
 def _stop_liveness(**_: Any) -> None:
     if _liveness is not None:
         _liveness.stop()
+    if _webhooks is not None:
+        _webhooks.stop()
 
 
 def _hand_back_on_outage(run: Callable[[], T]) -> T:

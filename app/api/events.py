@@ -114,11 +114,10 @@ class JobWatcher:
         if not ids:
             return
         read_at = time.monotonic()
-        records = await run_in_threadpool(self.store.get_jobs, ids)
+        answers = await run_in_threadpool(self._read, ids)
         self.reads += 1
-        for record in records:
-            body = JobPublic.from_record(record).model_dump_json().encode()
-            self.cache.put(record.id, body, read_at, record.team, final=record.status in FINAL)
+        for record, body in answers:
+            self.cache.put(record.id, body, read_at, record.team, final=record.status in FINAL, watched=True)
             watch = self._watches.get(record.id)
             if watch is not None and (
                 watch.last is None or record.version != watch.last.version or record.status != watch.last.status
@@ -126,6 +125,11 @@ class JobWatcher:
                 watch.last = record
                 for sub in watch.subscribers:
                     sub.changed.set()
+
+    def _read(self, ids: list[str]) -> list[tuple[JobRecord, bytes]]:
+        # Serialized here, in the thread, with the read: a hundred answers built on the event loop
+        # every interval held up every poll arriving meanwhile.
+        return [(r, JobPublic.from_record(r).model_dump_json().encode()) for r in self.store.get_jobs(ids)]
 
     async def close(self) -> None:
         self._watches.clear()

@@ -47,6 +47,28 @@ def document_unreadable_bodies(schema: dict[str, Any]) -> None:
                 operation.setdefault("responses", {}).setdefault("400", UNREADABLE_BODY)
 
 
+def document_results(schema: dict[str, Any]) -> None:
+    """Models of every job kind's result (``app.schemas.results``) on GET /jobs/{id}/result."""
+    from pydantic.json_schema import models_json_schema
+
+    from app.schemas.results import RESULT_MODELS
+
+    _, definitions = models_json_schema(
+        [(model, "serialization") for model in RESULT_MODELS.values()], ref_template="#/components/schemas/{model}"
+    )
+    components = schema.setdefault("components", {}).setdefault("schemas", {})
+    for name, definition in definitions.get("$defs", {}).items():
+        components.setdefault(name, definition)
+    one_of = {"oneOf": [{"$ref": f"#/components/schemas/{model.__name__}"} for model in RESULT_MODELS.values()]}
+    result = schema["paths"].get("/api/v1/jobs/{job_id}/result", {}).get("get", {})
+    media = result.get("responses", {}).get("200", {}).get("content", {}).get("application/geo+json")
+    if media is not None:
+        media["schema"] = one_of
+        kinds = ", ".join(f"{kind}: {model.__name__}" for kind, model in RESULT_MODELS.items())
+        response = result["responses"]["200"]
+        response["description"] = f"{response.get('description', '')}; GeoJSON: one model per job kind ({kinds})"
+
+
 def install(app: FastAPI) -> None:
     """Replace ``app.openapi`` by a cached builder that adds the POST /jobs examples."""
 
@@ -60,6 +82,7 @@ def install(app: FastAPI) -> None:
                 tags=app.openapi_tags,
             )
             document_unreadable_bodies(schema)
+            document_results(schema)
             body = schema["paths"].get("/api/v1/jobs", {}).get("post", {}).get("requestBody", {})
             media = body.get("content", {}).get("application/json")
             examples = job_examples()

@@ -42,6 +42,7 @@ class _Entry:
     final: bool = False  # a finished job's answer never changes: served until evicted
     used_at: float = 0.0  # last hit: the refresher keeps recently polled active jobs fresh
     refreshing_since: float | None = None
+    watched: bool = False  # put by the watcher's batched refresh, which renews it every interval
 
 
 class StatusCache:
@@ -82,21 +83,37 @@ class StatusCache:
         if entry.final or now < entry.read_at + self.ttl_s:
             self.hits += 1
             return entry.body
+        if entry.watched and now < entry.read_at + self.max_refresh_s:
+            # The watcher's next batched read renews it (it is merely late: a busy machine): a read
+            # of our own per job would turn a hundred polled jobs into a hundred requests
+            # through the app every interval, the per-job p99.
+            self.stale_hits += 1
+            return entry.body
         if entry.refreshing_since is not None and now < entry.refreshing_since + self.max_refresh_s:
             self.stale_hits += 1
             return entry.body
         entry.refreshing_since = now  # this caller refreshes it
         return None
 
-    def put(self, job_id: str, body: bytes, read_at: float, team: str | None = None, final: bool = False) -> None:
-        """Store a body read at ``read_at`` (``final``: of a finished job); an older read never replaces a newer one."""
+    def put(
+        self,
+        job_id: str,
+        body: bytes,
+        read_at: float,
+        team: str | None = None,
+        final: bool = False,
+        *,
+        watched: bool = False,
+    ) -> None:
+        """Store a body read at ``read_at`` (``final``: of a finished job; ``watched``: by the watcher's
+        refresh); an older read never replaces a newer one."""
         if not self.enabled:
             return
         entry = self._entries.get(job_id)
         if entry is not None and entry.read_at > read_at:
             return
         used_at = entry.used_at if entry is not None else time.monotonic()
-        self._store(job_id, _Entry(body, read_at, team, final, used_at))
+        self._store(job_id, _Entry(body, read_at, team, final, used_at, watched=watched))
 
     def hot(self, idle_s: float) -> list[str]:
         """Active jobs whose answer was served within ``idle_s``: worth refreshing ahead of the next poll."""

@@ -5,6 +5,7 @@ The request (``JobCreate``: kind + spec) is the spec's own model, ``app.spec.Job
 
 from __future__ import annotations
 
+import functools
 from datetime import UTC, datetime
 from enum import StrEnum
 from typing import Any, Literal
@@ -34,10 +35,60 @@ class ResultFormat(StrEnum):
     csv = "csv"
 
 
+class Link(BaseModel):
+    """Where to go for one thing about the job, how (method) and what comes back (media type)."""
+
+    rel: str = Field(description="What the link is: result, map, metrics, events, deliveries or cancel.")
+    href: str
+    type: str = Field(description="Media type of the answer.")
+    method: Literal["GET", "DELETE"] = "GET"
+    title: str
+
+
 class JobLinks(BaseModel):
+    """Links of a job: ``self``, ``result`` and ``events`` as plain paths (kept from the first release),
+    and a link object (rel, href, type, method) for every result format, the map, the metrics, the
+    webhook deliveries and the cancel. Result formats answer 409 until the job has succeeded."""
+
     self: str
     result: str
     events: str = Field(description="Server-sent events of this job's status (text/event-stream).")
+    geojson: Link
+    kml: Link
+    csv: Link
+    czml: Link
+    map: Link
+    metrics: Link
+    deliveries: Link
+    cancel: Link
+
+    @staticmethod
+    def of(job_path: str) -> JobLinks:
+        """The links of the job at ``job_path`` (e.g. ``/api/v1/jobs/<id>``)."""
+        result = f"{job_path}/result"
+
+        def fmt(name: str, media_type: str, title: str) -> Link:
+            href = result if name == "geojson" else f"{result}?format={name}"
+            return Link(rel="result", href=href, type=media_type, title=title)
+
+        return JobLinks(
+            self=job_path,
+            result=result,
+            events=f"{job_path}/events",
+            geojson=fmt("geojson", "application/geo+json", "Result as a GeoJSON FeatureCollection"),
+            kml=fmt("kml", "application/vnd.google-earth.kml+xml", "Result as KML (Google Earth)"),
+            csv=fmt("csv", "text/csv", "Result as CSV, one row per position"),
+            czml=fmt("czml", "application/json", "Result as CZML (Cesium)"),
+            map=Link(rel="map", href=f"{job_path}/map.html", type="text/html", title="Standalone offline map"),
+            metrics=Link(
+                rel="metrics", href=f"{job_path}/metrics", type="application/json",
+                title="The result's summary: a tube's metrics per altitude, Monte Carlo statistics, Sobol' indices",
+            ),  # fmt: skip
+            deliveries=Link(
+                rel="deliveries", href=f"{job_path}/deliveries", type="application/json", title="Webhook deliveries"
+            ),
+            cancel=Link(rel="cancel", href=job_path, type="application/json", method="DELETE", title="Cancel the job"),
+        )
 
 
 class JobTimings(BaseModel):
@@ -83,7 +134,9 @@ class JobPublic(BaseModel):
             run_s = ((record.finished_at or now) - record.started_at).total_seconds()
         elif record.status == JobStatus.queued:
             queued_s = (now - record.created_at).total_seconds()
-        return JobPublic(
+        # Constructed, not validated: every value comes typed from the store, and validating some
+        # twenty fields on each status answer cost more than serializing them (the hot path).
+        return JobPublic.model_construct(
             id=record.id,
             kind=JobKind(record.kind),
             status=JobStatus(record.status),
@@ -96,7 +149,7 @@ class JobPublic(BaseModel):
             budget=record.budget,
             simulations_used=record.simulations_used,
             error=record.error,
-            timings=JobTimings(
+            timings=JobTimings.model_construct(
                 created_at=record.created_at,
                 started_at=record.started_at,
                 finished_at=record.finished_at,
@@ -105,12 +158,14 @@ class JobPublic(BaseModel):
                 queued_s=queued_s,
                 run_s=run_s,
             ),
-            links=JobLinks(
-                self=f"{base_url}/jobs/{record.id}",
-                result=f"{base_url}/jobs/{record.id}/result",
-                events=f"{base_url}/jobs/{record.id}/events",
-            ),
+            links=_links(f"{base_url}/jobs/{record.id}"),
         )
+
+
+@functools.lru_cache(maxsize=4096)
+def _links(job_path: str) -> JobLinks:
+    # A job's links never change: built once per job (per process), not on every status answer.
+    return JobLinks.of(job_path)
 
 
 class EstimatePublic(BaseModel):
@@ -135,6 +190,49 @@ class JobsPublic(BaseModel):
     count: int = Field(description="Jobs matching the filters, over all pages.")
     limit: int
     offset: int
+
+
+class DeliveryStatus(StrEnum):
+    pending = "pending"
+    sending = "sending"
+    delivered = "delivered"
+    failed = "failed"
+
+
+class DeliveryPublic(BaseModel):
+    """One webhook call owed for one event of the job, and how its attempts went."""
+
+    id: str = Field(description="Also sent as X-Tubes-Delivery: a receiver can drop a repeat.")
+    event: str = Field(description="started, succeeded, failed or cancelled.")
+    url: str
+    status: DeliveryStatus = Field(
+        description="pending (waiting for its next attempt), sending, delivered (a 2xx answer) or failed (gave up)."
+    )
+    attempts: int = Field(description="Attempts made so far (at most TUBES_WEBHOOK_MAX_ATTEMPTS).")
+    created_at: datetime
+    next_attempt_at: datetime | None = Field(default=None, description="When a pending delivery is tried next.")
+    last_attempt_at: datetime | None = None
+    finished_at: datetime | None = None
+    last_status_code: int | None = Field(default=None, description="The receiver's HTTP status at the last attempt.")
+    last_error: str | None = Field(default=None, description="Why the last attempt failed.")
+
+    @staticmethod
+    def from_record(record: Any) -> DeliveryPublic:
+        """Build from an ``app.store.DeliveryRecord``."""
+        return DeliveryPublic(
+            id=record.id, event=record.event, url=record.url, status=DeliveryStatus(record.status),
+            attempts=record.attempts, created_at=record.created_at,
+            next_attempt_at=record.next_attempt_at if record.status == "pending" else None,
+            last_attempt_at=record.last_attempt_at, finished_at=record.finished_at,
+            last_status_code=record.last_status_code, last_error=record.last_error,
+        )  # fmt: skip
+
+
+class DeliveriesPublic(BaseModel):
+    """The webhook deliveries of one job, oldest first."""
+
+    job_id: str
+    data: list[DeliveryPublic]
 
 
 class HealthPublic(BaseModel):

@@ -41,6 +41,8 @@ from app.spec.jobs import (
     SimulateSettings,
     SobolSelection,
     Spec,
+    Webhook,
+    WebhookEvent,
     example_jobs,
 )
 from app.spec.limits import CROSS_FIELD_RULES, LIMITS, Limit
@@ -71,6 +73,8 @@ __all__ = [
     "JobCreate",
     "JobKind",
     "JobSettings",
+    "Webhook",
+    "WebhookEvent",
     "Limit",
     "Loc",
     "ModelSwitches",

@@ -18,7 +18,7 @@ from pydantic import Field, Strict, model_validator
 from app.spec.base import ResolvedModel, SpecModel, described, raise_problems, require
 from app.spec.case import Case
 from app.spec.errors import Problem
-from app.spec.limits import LIMITS
+from app.spec.limits import LIMITS, WEBHOOK_URL_MAX_CHARS
 from app.spec.parameters import PARAMETER_NAMES
 
 #: Seed of every job that names none.
@@ -69,6 +69,44 @@ _PARAMETERS = (
 )
 
 
+WebhookEvent = Literal["started", "succeeded", "failed", "cancelled"]
+#: What a webhook is told when it names no events: the job's end, whichever it is.
+DEFAULT_WEBHOOK_EVENTS: tuple[WebhookEvent, ...] = ("succeeded", "failed", "cancelled")
+
+
+class Webhook(SpecModel):
+    """Where the service POSTs the job's status when it reaches one of ``events`` (all kinds).
+
+    The body is the job as ``GET /api/v1/jobs/{id}`` returns it, under ``job``, signed with the
+    team's secret (``X-Tubes-Signature``, see the README); the host must be on the server's
+    allow-list (``TUBES_WEBHOOK_ALLOWED_HOSTS``).
+    """
+
+    url: Annotated[str, Strict(), Field(pattern=r"^[hH][tT][tT][pP][sS]?://[^\s]+$")] = described(
+        "Callback URL, http:// or https://, on a host the server allows; redirects are not followed.",
+        max_length=WEBHOOK_URL_MAX_CHARS,
+    )
+    events: Annotated[tuple[WebhookEvent, ...], Strict(False)] = described(
+        "When to call: started (a worker took the job, again after a lost worker), succeeded, failed, "
+        "cancelled; default the three ends.",
+        default=DEFAULT_WEBHOOK_EVENTS,
+        min_length=1,
+        max_length=4,
+    )
+
+    @model_validator(mode="after")
+    def _events_once(self) -> Self:
+        raise_problems(
+            "Webhook",
+            [
+                Problem(("events", j), f"{e!r} appears twice: events must not repeat a value")
+                for j, e in enumerate(self.events)
+                if e in self.events[:j]
+            ],
+        )
+        return self
+
+
 class JobSettings(SpecModel):
     """The optional ``job`` object of a spec; every field is optional (the service fills defaults)."""
 
@@ -115,6 +153,10 @@ class JobSettings(SpecModel):
         "montecarlo: pseudo-random or scrambled Sobol' sample points.", default="random"
     )
     second_order: bool = described("sensitivity: also estimate S2 (2N (k + 1) + 1 runs).", default=False)
+    webhook: Webhook | None = described(
+        "All kinds: a URL the service POSTs the job's status to when it starts or ends (signed; see the README).",
+        default=None,
+    )
 
     @model_validator(mode="after")
     def _no_repeats(self) -> Self:

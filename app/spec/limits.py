@@ -268,6 +268,10 @@ MIN_HINGE_DAMPING_TIME_S = 0.05
 #: (app.engine.integrate), so max_time_s / max_step_s beyond it can never be flown to the end.
 MAX_STEPS_PER_RUN = 2_000_000
 
+#: Longest webhook URL accepted: the de facto limit of browsers and proxies (about 2,000
+#: characters); a callback needs a host and a path, not a payload in its query.
+WEBHOOK_URL_MAX_CHARS = 2000
+
 #: Every rule that bounds one field by others, by the path it is reported at, with its reason.
 CROSS_FIELD_RULES: dict[str, str] = {
     "capsule.inertia_kgm2[]": (
@@ -297,6 +301,11 @@ CROSS_FIELD_RULES: dict[str, str] = {
     ),
     "job.parameters[]": "names from the case's uncertainty list, each once",
     "job.altitudes_m[]": "ground <= h < lowest deployment, each once",
+    "job.webhook.url": (
+        "its host is on the server's allow-list (TUBES_WEBHOOK_ALLOWED_HOSTS) and resolves only to public "
+        "addresses (or to networks the server allows, TUBES_WEBHOOK_ALLOWED_NETWORKS): the server must not be "
+        "made to call anything else; the submitting team has a webhook secret (TUBES_WEBHOOK_SECRETS)"
+    ),
 }
 
 

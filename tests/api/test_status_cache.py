@@ -57,6 +57,22 @@ def test_one_poll_refreshes_an_expired_entry_while_the_others_get_the_last_answe
     assert cache.get("a") == b"new"
 
 
+def test_a_watched_entry_is_served_late_rather_than_read_by_every_poll() -> None:
+    # The watcher renews the entries of polled jobs in one batched read; on a busy machine that
+    # read can land after the TTL, and then no poll must start a read of its own meanwhile.
+    cache = StatusCache(ttl_s=0.05, max_refresh_s=0.3)
+    cache.put("w", b"watched", time.monotonic(), watched=True)
+    cache.put("p", b"polled", time.monotonic())
+    time.sleep(0.06)
+    assert cache.get("p") is None  # a poll's own answer: this caller refreshes it
+    assert [cache.get("w") for _ in range(5)] == [b"watched"] * 5
+    assert "w" in cache.hot(10.0)  # still renewed by the watcher
+    time.sleep(0.3)
+    assert cache.get("w") is None  # the watcher has stopped renewing it: a poll reads the store again
+    cache.invalidate("w")  # a write through this process is seen at once, watched or not
+    assert cache.get("w") is None
+
+
 def test_an_older_read_never_replaces_a_newer_one() -> None:
     cache = StatusCache(ttl_s=5.0)
     slow_read_started = time.monotonic()

@@ -138,6 +138,7 @@ def test_cancel_revokes_a_running_job(make_stack: Any, redis_url: str, ce5: dict
 
 
 def test_tube_fans_out_over_the_workers(make_stack: Any, redis_url: str, ce5: dict[str, Any]) -> None:
+    from app.schemas.results import RESULT_MODELS
     from app.store import JobStore
 
     stack: Stack = make_stack(None, redis_url)
@@ -154,6 +155,10 @@ def test_tube_fans_out_over_the_workers(make_stack: Any, redis_url: str, ce5: di
         fc = client.get(f"/api/v1/jobs/{job_id}/result").json()
         counts = check_feature_collection(fc, *origin(ce5))
         assert counts["Polygon"] == 1
+        RESULT_MODELS["tube"].model_validate(fc)  # the documented model (OpenAPI) holds a real tube
+        metrics = client.get(f"/api/v1/jobs/{job_id}/metrics").json()["metrics"]
+        assert [m["altitude_m"] for m in metrics["altitudes"]] == [3000]
+        assert metrics["simulations"] == done.job["simulations_used"]
         ring = next(f for f in fc["features"] if f["properties"].get("kind") == "ring")
         assert ring["properties"]["altitude_m"] == 3000
     store = JobStore(stack.store_url)

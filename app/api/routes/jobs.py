@@ -14,7 +14,16 @@ from fastapi.responses import JSONResponse, PlainTextResponse
 from app.api import formats
 from app.api.deps import JobId, ReaderDep, ServiceDep, SettingsDep, StoreDep, WriterDep, find_job
 from app.jobs import preflight
-from app.schemas.jobs import EstimatePublic, JobPublic, JobsPublic, JobStatus, Message, ResultFormat
+from app.schemas.jobs import (
+    DeliveriesPublic,
+    DeliveryPublic,
+    EstimatePublic,
+    JobPublic,
+    JobsPublic,
+    JobStatus,
+    Message,
+    ResultFormat,
+)
 from app.spec import JobCreate, JobKind
 from app.store import FINAL
 
@@ -148,6 +157,39 @@ def get_result(
         media_type=MEDIA_TYPES[format],
         headers={"Content-Disposition": f'attachment; filename="{filename}.{format.value}"'},
     )
+
+
+@router.get(
+    "/{job_id}/metrics",
+    responses={
+        **_404,
+        409: {"model": Message, "description": "the job has not succeeded (yet)"},
+        200: {
+            "description": "The result's summary. A tube: its metrics (ring area, Monte Carlo share inside, "
+            "ring / hull, simulations, settings) per altitude, as `tubes tube` writes to metrics.json; "
+            "Monte Carlo: the cloud statistics per altitude; sensitivity: the Sobol' indices; simulate: the "
+            "landing point.",
+            "content": {"application/json": {"schema": {"type": "object"}}},
+        },
+    },
+)
+def get_metrics(job_id: JobId, store: StoreDep, reader: ReaderDep) -> JSONResponse:
+    """The summary of a succeeded job: a tube's metrics, Monte Carlo statistics, Sobol' indices."""
+    record = find_job(store, job_id, reader)
+    if record is None:
+        raise HTTPException(404, f"no job with id {job_id!r}")
+    if record.status != JobStatus.succeeded or record.summary is None:
+        reason = f": {record.error}" if record.error else ""
+        raise HTTPException(409, f"job {job_id} is {record.status}{reason}; it has no metrics")
+    return JSONResponse({"job_id": record.id, "kind": record.kind, "metrics": record.summary})
+
+
+@router.get("/{job_id}/deliveries", responses=_404)
+def get_deliveries(job_id: JobId, store: StoreDep, reader: ReaderDep) -> DeliveriesPublic:
+    """The job's webhook deliveries (job.webhook): each event's attempts, status and last error."""
+    if find_job(store, job_id, reader, full=False) is None:
+        raise HTTPException(404, f"no job with id {job_id!r}")
+    return DeliveriesPublic(job_id=job_id, data=[DeliveryPublic.from_record(d) for d in store.deliveries(job_id)])
 
 
 @router.delete("/{job_id}", responses={**_401, **_404, 409: {"model": Message, "description": "already finished"}})

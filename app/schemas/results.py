@@ -1,0 +1,259 @@
+"""The results' shapes, per job kind: GeoJSON FeatureCollections whose features say what they are
+in ``properties.kind`` (models for the OpenAPI document of ``GET /jobs/{id}/result``).
+
+Coordinates are [longitude, latitude] degrees (WGS 84, RFC 7946), polygons closed with
+counter-clockwise exteriors; altitudes are metres above sea level; east/north are metres in the
+case's local frame about the deployment point. The models document what the workers write
+(``worker.runners``, ``app.engine.reach``) and ``tests/api/test_result_models.py`` holds real
+results of every kind to them; extra properties may be added later, so they are allowed.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+Position = list[float]
+
+
+class _Open(BaseModel):
+    model_config = ConfigDict(extra="allow")
+
+
+# -- geometries ------------------------------------------------------------------------------------
+class PointGeometry(_Open):
+    type: Literal["Point"]
+    coordinates: Position
+
+
+class MultiPointGeometry(_Open):
+    type: Literal["MultiPoint"]
+    coordinates: list[Position]
+
+
+class LineStringGeometry(_Open):
+    type: Literal["LineString"]
+    coordinates: list[Position] = Field(description="[lon, lat] or [lon, lat, altitude_m].")
+
+
+class PolygonGeometry(_Open):
+    type: Literal["Polygon"]
+    coordinates: list[list[Position]] = Field(description="Exterior ring first (counter-clockwise), then holes.")
+
+
+# -- simulate ---------------------------------------------------------------------------------------
+class SimulateTrackProperties(_Open):
+    kind: Literal["nominal"]
+
+
+class SimulateLandingProperties(_Open):
+    kind: Literal["landing"]
+    altitude_m: float = Field(description="The ground altitude.")
+    time_s: float = Field(description="Time from deployment to landing.")
+
+
+class SimulateTrack(_Open):
+    """The nominal descent, thinned to about 1,000 positions [lon, lat, altitude_m]."""
+
+    type: Literal["Feature"]
+    geometry: LineStringGeometry
+    properties: SimulateTrackProperties
+
+
+class SimulateLanding(_Open):
+    type: Literal["Feature"]
+    geometry: PointGeometry
+    properties: SimulateLandingProperties
+
+
+class SimulateResult(_Open):
+    """A simulate job: the nominal track and, if it landed, the landing point."""
+
+    type: Literal["FeatureCollection"]
+    features: list[SimulateTrack | SimulateLanding]
+    properties: dict[str, Any] | None = Field(
+        default=None, description="kind 'simulate', status, steps and the landing (east_m, north_m, time_s, ...)."
+    )
+
+
+# -- montecarlo -------------------------------------------------------------------------------------
+class _AtAltitude(_Open):
+    altitude_m: float = Field(description="Altitude of the cloud; the ground altitude is the landing.")
+    landing: bool = Field(description="True for the ground (landing) altitude.")
+
+
+class CloudProperties(_AtAltitude):
+    kind: Literal["montecarlo_cloud"]
+    n_points: int = Field(description="Runs that crossed this altitude.")
+    n_failed: int = Field(description="Runs whose simulation failed (left out everywhere).")
+    n_not_crossed: int = Field(description="Successful runs that never crossed this altitude.")
+
+
+class NominalPointProperties(_AtAltitude):
+    kind: Literal["nominal"]
+    east_m: float
+    north_m: float
+
+
+class MeanProperties(_AtAltitude):
+    kind: Literal["mean"]
+    mean_east_m: float
+    mean_north_m: float
+    cov_m2: list[list[float]] = Field(description="2 x 2 covariance of east/north, m2.")
+    cep_m: float = Field(description="Circular error probable about the mean (50 % of the points), m.")
+    cep_nominal_m: float | None = Field(default=None, description="The same about the nominal crossing, m.")
+
+
+class HullProperties(_AtAltitude):
+    kind: Literal["convex_hull", "concave_hull"]
+    area_m2: float
+    ratio: float | None = Field(default=None, description="Concave hull: shapely's concavity ratio.")
+
+
+class EllipseProperties(_AtAltitude):
+    kind: Literal["ellipse"]
+    probability: float = Field(description="0.5, 0.95 or 0.9973 of a bivariate Gaussian.")
+    semi_major_m: float
+    semi_minor_m: float
+    azimuth_deg: float = Field(description="Of the major axis, clockwise from north.")
+    area_m2: float
+
+
+class CloudFeature(_Open):
+    type: Literal["Feature"]
+    geometry: MultiPointGeometry
+    properties: CloudProperties
+
+
+class PointStatFeature(_Open):
+    type: Literal["Feature"]
+    geometry: PointGeometry
+    properties: NominalPointProperties | MeanProperties
+
+
+class AreaFeature(_Open):
+    type: Literal["Feature"]
+    geometry: PolygonGeometry
+    properties: HullProperties | EllipseProperties
+
+
+class MonteCarloResult(_Open):
+    """A montecarlo job: per altitude its cloud, nominal and mean points, hulls and probability ellipses."""
+
+    type: Literal["FeatureCollection"]
+    features: list[CloudFeature | PointStatFeature | AreaFeature]
+
+
+# -- sensitivity ------------------------------------------------------------------------------------
+class SobolOutput(_Open):
+    names: list[str]
+    S1: list[float | None] = Field(description="First-order indices, in names order.")
+    S1_conf: list[float | None] = Field(description="Their 95 % bootstrap half widths.")
+    ST: list[float | None] = Field(description="Total-order indices.")
+    ST_conf: list[float | None]
+    n_base: int
+    n_dropped: int = Field(description="Base rows dropped because a run failed.")
+    variance: float | None
+    selected: list[str] = Field(description="Parameters kept by the screening for this output.")
+
+
+class SensitivityProperties(_Open):
+    kind: Literal["sensitivity"]
+    names: list[str] = Field(description="The parameters analysed.")
+    n_base: int = Field(description="Sobol' base count N.")
+    n_simulations: int
+    n_failed: int
+    seed: int
+    altitudes_m: list[float]
+    selected: list[str] = Field(description="Union of the per-output selections: what a tube should vary.")
+    outputs: dict[str, SobolOutput] = Field(
+        description="landing_distance_m, and east_m@<h> / north_m@<h> per altitude."
+    )
+
+
+class SensitivityFeature(_Open):
+    """The indices are not a place: one Feature with a null geometry (RFC 7946 allows it)."""
+
+    type: Literal["Feature"]
+    geometry: None
+    properties: SensitivityProperties
+
+
+class SensitivityResult(_Open):
+    type: Literal["FeatureCollection"]
+    features: list[SensitivityFeature]
+
+
+# -- tube -------------------------------------------------------------------------------------------
+class RingProperties(_Open):
+    kind: Literal["ring"]
+    altitude_m: float
+    ring_area_m2: float
+    mc_inside_share: float | None = Field(description="Share of the Monte Carlo points inside the ring.")
+    area_over_mc_hull: float | None = Field(description="Ring area over the Monte Carlo convex hull's.")
+    mc_hull_area_m2: float | None
+    mc_points: int
+    n_candidates: int = Field(description="Boundary candidates the ring was built from.")
+    max_radius_m: float
+    nominal_east_m: float
+    nominal_north_m: float
+    nominal_lonlat: Position
+    n_vertices: int = Field(description="Vertices on the rings' common angular grid.")
+
+
+class TubeNominalProperties(_Open):
+    kind: Literal["nominal"]
+    altitudes_m: list[float] = Field(description="Altitude of each position of the LineString.")
+
+
+class TubeMonteCarloProperties(_Open):
+    kind: Literal["montecarlo"]
+    altitude_m: float
+    n: int
+
+
+class TubeLandingProperties(_Open):
+    kind: Literal["landing"]
+    altitude_m: float
+
+
+class RingFeature(_Open):
+    type: Literal["Feature"]
+    geometry: PolygonGeometry
+    properties: RingProperties
+
+
+class TubeTrackFeature(_Open):
+    type: Literal["Feature"]
+    geometry: LineStringGeometry
+    properties: TubeNominalProperties
+
+
+class TubeCloudFeature(_Open):
+    type: Literal["Feature"]
+    geometry: MultiPointGeometry
+    properties: TubeMonteCarloProperties
+
+
+class TubeLandingFeature(_Open):
+    type: Literal["Feature"]
+    geometry: PointGeometry
+    properties: TubeLandingProperties
+
+
+class TubeResult(_Open):
+    """A tube job: one ring per altitude (the ground ring is the landing footprint), the nominal
+    track, the Monte Carlo check's points per altitude and the nominal landing."""
+
+    type: Literal["FeatureCollection"]
+    features: list[RingFeature | TubeTrackFeature | TubeCloudFeature | TubeLandingFeature]
+
+
+RESULT_MODELS: dict[str, type[BaseModel]] = {
+    "simulate": SimulateResult,
+    "montecarlo": MonteCarloResult,
+    "sensitivity": SensitivityResult,
+    "tube": TubeResult,
+}
+"""The result model of each job kind."""
