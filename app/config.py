@@ -71,7 +71,7 @@ class Settings(BaseSettings):
     events_keepalive_s: float = Field(default=15.0, gt=0, description="Comment line sent on a quiet event stream.")
 
     heartbeat_interval_s: float = Field(
-        default=5.0, gt=0, description="How often a running job's heartbeat is written (at most a third of the timeout)."
+        default=5.0, gt=0, description="How often a running job's heartbeat is written (at most a third of timeout)."
     )
     paced_work_s: float = Field(
         default=1.0,
@@ -117,7 +117,7 @@ class Settings(BaseSettings):
         description="Comma-separated `team:secret` entries: the key each team's webhook bodies are signed with "
         "(HMAC-SHA256); a team without one cannot submit a webhook.",
     )
-    webhook_max_attempts: int = Field(default=6, ge=1, le=20, description="Deliveries tried per event before giving up.")
+    webhook_max_attempts: int = Field(default=6, ge=1, le=20, description="Attempts per event before giving up.")
     webhook_backoff_s: float = Field(
         default=2.0, gt=0, le=3600, description="Wait before the first retry; doubled after every failed attempt."
     )

@@ -88,10 +88,8 @@ def deliver(store: JobStore, settings: Settings, delivery: DeliveryRecord) -> st
     if delivery.attempts >= settings.webhook_max_attempts:
         store.finish_delivery(delivery.id, delivered=False, status_code=status_code, error=error)
         return "failed"
-    wait_s = settings.webhook_backoff_s * 2 ** (delivery.attempts - 1)
-    store.finish_delivery(
-        delivery.id, delivered=False, status_code=status_code, error=error, retry_at=utcnow() + timedelta(seconds=wait_s)
-    )
+    retry_at = utcnow() + timedelta(seconds=settings.webhook_backoff_s * 2 ** (delivery.attempts - 1))
+    store.finish_delivery(delivery.id, delivered=False, status_code=status_code, error=error, retry_at=retry_at)
     return "pending"
 
 

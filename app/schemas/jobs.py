@@ -83,7 +83,7 @@ class JobLinks(BaseModel):
             metrics=Link(
                 rel="metrics", href=f"{job_path}/metrics", type="application/json",
                 title="The result's summary: a tube's metrics per altitude, Monte Carlo statistics, Sobol' indices",
-            ),  # fmt: skip
+            ),
             deliveries=Link(
                 rel="deliveries", href=f"{job_path}/deliveries", type="application/json", title="Webhook deliveries"
             ),

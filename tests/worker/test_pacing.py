@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -34,7 +35,7 @@ def test_paced_batch_is_the_batch_of_one_call(case: Any) -> None:
     paced = PacedModel(case, seen.append, target_s=0.01, first_rows=4)
     pieces = paced.simulate_batch(U, alts)
     assert paced.pieces > 2, "a 10 ms target on 40 descents must cut the batch"
-    assert seen[-1] == 40 and all(b > a for a, b in zip(seen, seen[1:], strict=False))
+    assert seen[-1] == 40 and all(b > a for a, b in itertools.pairwise(seen))
     for name in ("east_m", "north_m", "time_s", "v_up_mps"):
         assert np.array_equal(getattr(whole, name), getattr(pieces, name), equal_nan=True), name
     assert np.array_equal(whole.status, pieces.status) and np.array_equal(whole.failed, pieces.failed)

@@ -61,7 +61,7 @@ def receiver() -> Iterator[Receiver]:
     rec = Receiver()
 
     class Handler(BaseHTTPRequestHandler):
-        def do_POST(self) -> None:  # noqa: N802 (the standard library's name)
+        def do_POST(self) -> None:
             body = self.rfile.read(int(self.headers.get("Content-Length", "0")))
             with rec.lock:
                 rec.hits.append(Hit(self.path, {k.lower(): v for k, v in self.headers.items()}, body, time.monotonic()))
@@ -161,7 +161,7 @@ def test_a_failing_receiver_gets_retries_with_back_off(stack: Stack, receiver: R
         hits = receiver.on("/flaky")
         first_gap, second_gap = hits[1].at - hits[0].at, hits[2].at - hits[1].at
         # Back-off 1 s, then 2 s (TUBES_WEBHOOK_BACKOFF_S doubled); the sender polls every 0.5 s.
-        assert 0.9 <= first_gap and 1.9 <= second_gap, (first_gap, second_gap)
+        assert first_gap >= 0.9 and second_gap >= 1.9, (first_gap, second_gap)
         bodies = {h.body for h in hits}
         assert len(bodies) == 1, "a retry must carry the same body (only the timestamp and signature change)"
 
