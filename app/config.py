@@ -128,7 +128,11 @@ class Settings(BaseSettings):
     )
 
     @field_validator(
-        "api_keys", "cors_origins", "webhook_allowed_hosts", "webhook_allowed_networks", "webhook_secrets",
+        "api_keys",
+        "cors_origins",
+        "webhook_allowed_hosts",
+        "webhook_allowed_networks",
+        "webhook_secrets",
         mode="before",
     )
     @classmethod

@@ -1047,7 +1047,6 @@ class JobStore:
                         .values(received_by=instance, received_at=now)
                     )
 
-
     # -- webhook deliveries -----------------------------------------------------------------------
     def take_deliveries(self, *, lease_s: float, limit: int = 20) -> list[DeliveryRecord]:
         """Claim deliveries that are due (or whose sender died mid-call) for ``lease_s`` seconds each."""

@@ -81,7 +81,9 @@ class JobLinks(BaseModel):
             czml=fmt("czml", "application/json", "Result as CZML (Cesium)"),
             map=Link(rel="map", href=f"{job_path}/map.html", type="text/html", title="Standalone offline map"),
             metrics=Link(
-                rel="metrics", href=f"{job_path}/metrics", type="application/json",
+                rel="metrics",
+                href=f"{job_path}/metrics",
+                type="application/json",
                 title="The result's summary: a tube's metrics per altitude, Monte Carlo statistics, Sobol' indices",
             ),
             deliveries=Link(
