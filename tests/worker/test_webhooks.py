@@ -173,3 +173,23 @@ def test_redirects_are_not_followed(stack: Stack, receiver: Receiver, ce5: dict[
         (d,) = deliveries(client, job_id, "failed", 1)
         assert d["attempts"] == 1 and d["last_status_code"] == 302 and "redirect" in d["last_error"]
         assert receiver.on("/landing") == []
+
+
+def test_the_embedded_worker_of_tubes_serve_delivers_too(tmp_path: Any, receiver: Receiver, ce5: Any) -> None:
+    import httpx
+    from test_e2e import tubes_serve
+
+    hooks = {
+        "webhook_allowed_hosts": "127.0.0.1",
+        "webhook_allowed_networks": "127.0.0.1/32",
+        "webhook_secrets": f"default:{SECRET}",
+        "worker_concurrency": "1",
+    }
+    with tubes_serve(tmp_path, **hooks) as (url, key, _, log_path):
+        client = httpx.Client(base_url=url, headers={"Authorization": f"Bearer {key}"}, timeout=30)
+        job_id = submit(client, ce5, receiver.url("/embedded"), ["succeeded"])
+        (hit,) = receiver.wait("/embedded", 1, timeout_s=120)
+        assert json.loads(hit.body)["job"]["status"] == "succeeded", log_path.read_text()[-3000:]
+        (d,) = deliveries(client, job_id, "delivered", 1)
+        assert d["attempts"] == 1
+        client.close()
