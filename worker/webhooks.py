@@ -21,7 +21,7 @@ from typing import Any
 
 from app.config import Settings
 from app.schemas.jobs import JobPublic
-from app.store import DeliveryRecord, JobStore, is_outage, utcnow
+from app.store import DEFAULT_TEAM, DeliveryRecord, JobStore, is_outage, utcnow
 from app.webhooks import (
     DELIVERY_HEADER,
     EVENT_HEADER,
@@ -53,7 +53,7 @@ def deliver(store: JobStore, settings: Settings, delivery: DeliveryRecord) -> st
     if body is None:
         body = delivery_body(store, delivery)
         store.set_delivery_body(delivery.id, body)
-    secret = settings.webhook_secret(delivery.team or "default")
+    secret = settings.webhook_secret(delivery.team or DEFAULT_TEAM)  # jobs stored before teams
     if secret is None:
         store.finish_delivery(delivery.id, delivered=False, error="the job's team has no webhook secret any more")
         return "failed"
