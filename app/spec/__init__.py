@@ -41,6 +41,8 @@ from app.spec.jobs import (
     SimulateSettings,
     SobolSelection,
     Spec,
+    Webhook,
+    WebhookEvent,
     example_jobs,
 )
 from app.spec.limits import CROSS_FIELD_RULES, LIMITS, Limit
@@ -89,6 +91,8 @@ __all__ = [
     "UncertainDef",
     "UncertainName",
     "UncertainParameter",
+    "Webhook",
+    "WebhookEvent",
     "Wind",
     "altitude_window_m",
     "box_problems",
