@@ -30,6 +30,7 @@ class Outcome:
 def run_simulate(case: Case, settings: SimulateSettings, progress: Progress) -> Outcome:
     """The nominal descent: its track as a LineString with altitudes, and the landing point."""
     from app.engine import simulate
+    from app.engine.day import with_day
     from app.engine.geo import feature_collection, linestring_feature, point_feature
 
     progress(0.05, "simulate")
@@ -43,7 +44,10 @@ def run_simulate(case: Case, settings: SimulateSettings, progress: Progress) -> 
             keep.append(len(traj.time_s) - 1)
         features.append(
             linestring_feature(
-                traj.lon_deg[keep], traj.lat_deg[keep], {"kind": "nominal"}, altitude_m=traj.altitude_m[keep]
+                traj.lon_deg[keep],
+                traj.lat_deg[keep],
+                {"kind": "nominal", "times_s": [round(float(t), 3) for t in traj.time_s[keep]]},
+                altitude_m=traj.altitude_m[keep],
             )
         )
     if traj.landed:
@@ -56,11 +60,13 @@ def run_simulate(case: Case, settings: SimulateSettings, progress: Progress) -> 
             )
         )
     progress(1.0, "simulate")
-    return Outcome(feature_collection(features, {"kind": "simulate", **summary}), summary, 1)
+    result = feature_collection(features, {"kind": "simulate", **summary})
+    return Outcome(with_day(case, result), with_day(case, summary), 1)
 
 
 def run_montecarlo(case: Case, settings: MonteCarloSettings, progress: Progress, budget: int | None) -> Outcome:
     """Target-shooting Monte Carlo: clouds, hulls and landing statistics per altitude."""
+    from app.engine.day import with_day
     from app.engine.montecarlo import run_montecarlo as engine_montecarlo
 
     n = settings.n
@@ -77,12 +83,13 @@ def run_montecarlo(case: Case, settings: MonteCarloSettings, progress: Progress,
         # for a very large n, while each batch still keeps the numba threads busy.
         chunk=max(256, min(math.ceil(n / 20), MAX_MC_CHUNK)),
     )
-    summary = result.to_json(include_points=False)
+    summary = with_day(case, result.to_json(include_points=False))  # the GeoJSON has the day already
     return Outcome(result.to_geojson(case), summary, int(summary.get("n_simulations", result.n + 1)))
 
 
 def run_sensitivity(case: Case, settings: SensitivitySettings, progress: Progress, budget: int | None) -> Outcome:
     """Sobol' indices; the result has one Feature without geometry that carries them."""
+    from app.engine.day import with_day
     from app.engine.sensitivity import run_sobol
 
     result = run_sobol(
@@ -99,7 +106,8 @@ def run_sensitivity(case: Case, settings: SensitivitySettings, progress: Progres
     # RFC 7946 allows a Feature with a null geometry: the indices are not a place, but the result
     # endpoint still speaks GeoJSON for every kind.
     feature = {"type": "Feature", "geometry": None, "properties": {"kind": "sensitivity", **doc}}
-    return Outcome({"type": "FeatureCollection", "features": [feature]}, doc, int(result.n_simulations))
+    fc = with_day(case, {"type": "FeatureCollection", "features": [feature]})
+    return Outcome(fc, with_day(case, doc), int(result.n_simulations))
 
 
 def run_local(job: ResolvedJob, progress: Progress) -> Outcome:

@@ -10,8 +10,9 @@ from typing import Annotated, Any
 import typer
 from rich.console import Console
 
-from app.commands.spec_input import refuse, resolve_spec
+from app.commands.spec_input import WindOpt, refuse, resolve_spec
 from app.engine import Case, CaseError, Trajectory, simulate
+from app.engine.day import with_day
 from app.engine.geo import feature_collection, linestring_feature, point_feature
 from app.spec import JobKind, SimulateSettings, Spec
 
@@ -46,10 +47,11 @@ def simulate_command(
     spec: Annotated[str, typer.Argument(help="case JSON file or built-in name")],
     altitudes: Annotated[str | None, typer.Option(help="comma-separated altitudes (m) to report")] = None,
     out: Annotated[Path | None, typer.Option(help="directory for trajectory.csv and trajectory.geojson")] = None,
+    wind: WindOpt = None,
 ) -> None:
     """Simulate the nominal descent and print landing point, descent time and speeds at altitudes."""
     try:
-        job = resolve_spec(JobKind.simulate, spec, altitudes_m=_parse_altitudes(altitudes))
+        job = resolve_spec(JobKind.simulate, spec, wind, altitudes_m=_parse_altitudes(altitudes))
     except CaseError as exc:
         raise refuse(Console(stderr=True), exc) from None
     case, settings = job.case, job.settings
@@ -67,14 +69,17 @@ def simulate_command(
         out.mkdir(parents=True, exist_ok=True)
         write_trajectory(case, tr, out)
         summary["files"] = [str(out / "trajectory.csv"), str(out / "trajectory.geojson")]
-    typer.echo(json.dumps(summary, indent=2))
+    typer.echo(json.dumps(with_day(case, summary), indent=2))
     if not tr.landed:
         raise typer.Exit(code=1)
 
 
 def trajectory_geojson(case: Case, tr: Trajectory) -> dict[str, Any]:
     """The nominal trajectory as a LineString (lon, lat, altitude) and its landing Point."""
-    feats = [linestring_feature(tr.lon_deg, tr.lat_deg, {"kind": "nominal", "case": case.name}, tr.altitude_m)]
+    times = [round(float(t), 3) for t in tr.time_s]
+    feats = [
+        linestring_feature(tr.lon_deg, tr.lat_deg, {"kind": "nominal", "case": case.name, "times_s": times}, tr.altitude_m)
+    ]
     if tr.landed:
         feats.append(
             point_feature(
@@ -83,7 +88,7 @@ def trajectory_geojson(case: Case, tr: Trajectory) -> dict[str, Any]:
                 {"kind": "landing", "time_s": tr.landing["time_s"], "v_up_mps": tr.landing["v_up_mps"]},
             )
         )
-    return feature_collection(feats)
+    return with_day(case, feature_collection(feats))
 
 
 def write_trajectory(case: Case, tr: Trajectory, out: Path) -> None:

@@ -28,12 +28,63 @@ SeedOpt = Annotated[int | None, typer.Option("--seed", help="Random seed (defaul
 DryRunOpt = Annotated[
     bool, typer.Option("--dry-run", help="Print the resolved job and its cost estimate (JSON); run nothing.")
 ]
+WindOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--wind",
+        help="Sounding, CSV profile, NetCDF or GRIB2 file: its wind and atmosphere (with provenance) replace the "
+        "spec's, imported at the spec's deployment place, time and ground (as `tubes wind import --case`).",
+    ),
+]
 
 
-def read_spec(source: str, **flags: Any) -> Spec:
+def with_day_file(data: dict[str, Any], wind_file: Path) -> dict[str, Any]:
+    """The spec document with ``wind`` and ``atmosphere`` imported from a file (each carrying the import's
+    provenance), at the place, time, ground and deployment altitude the document gives.
+
+    Raises CaseError at ``--wind`` when the file cannot be imported (nothing of it is then used).
+    """
+    from app.winds import ImportOptions, WindImportError, import_file
+    from app.winds.times import parse_utc
+
+    dep = data.get("deployment") if isinstance(data.get("deployment"), dict) else {}
+    assert isinstance(dep, dict)
+
+    def number(value: Any) -> float | None:
+        # A malformed value is left to the spec's own validation, which names it.
+        return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else None
+
+    try:
+        utc = dep.get("utc")
+        when = parse_utc(utc, wind_file.name, "deployment.utc") if isinstance(utc, str) and utc.strip() else None
+        imported = import_file(
+            wind_file,
+            ImportOptions(
+                latitude_deg=number(dep.get("latitude_deg")),
+                longitude_deg=number(dep.get("longitude_deg")),
+                time_utc=when,
+                ground_m=number(data.get("ground_altitude_m")),
+                deployment_altitude_m=number(dep.get("altitude_m")),
+            ),
+            isolate=("grib",),  # ecCodes can abort the process on a damaged GRIB file
+        )
+    except WindImportError as exc:
+        raise CaseError.of([Problem(("--wind",), str(exc))]) from None
+    except OSError as exc:
+        raise CaseError.of([Problem(("--wind",), f"cannot read {wind_file}: {exc.strerror or exc}")]) from None
+    prov = imported.provenance
+    return {
+        **data,
+        "wind": {**imported.wind, "provenance": prov},
+        "atmosphere": {**imported.atmosphere, "provenance": prov},
+    }
+
+
+def read_spec(source: str, wind: Path | None = None, **flags: Any) -> Spec:
     """A spec from a JSON file (what ``tubes case ce5`` prints, optionally with ``job``) or a built-in name.
 
-    ``flags`` set job fields (None leaves the spec's value).
+    ``wind``: a file whose wind and atmosphere replace the spec's (:func:`with_day_file`), before the
+    spec is checked. ``flags`` set job fields (None leaves the spec's value).
 
     Raises
     ------
@@ -46,6 +97,8 @@ def read_spec(source: str, **flags: Any) -> Spec:
     data = read_json(path if path.exists() else source)
     if not isinstance(data, dict):
         raise CaseError.of([Problem((), "must be a JSON object (a case dictionary)")])
+    if wind is not None:
+        data = with_day_file(data, wind)
     given = {k: v for k, v in flags.items() if v is not None}
     if given:
         job = data.get("job")
@@ -56,11 +109,11 @@ def read_spec(source: str, **flags: Any) -> Spec:
         raise CaseError.from_validation(exc) from None
 
 
-def resolve_spec(kind: JobKind, source: str, **flags: Any) -> Any:
+def resolve_spec(kind: JobKind, source: str, wind: Path | None = None, **flags: Any) -> Any:
     """``read_spec`` then ``app.preflight.resolve`` (no budget cap): the command's ResolvedJob."""
     from app.preflight import resolve
 
-    return resolve(kind, read_spec(source, **flags))
+    return resolve(kind, read_spec(source, wind, **flags))
 
 
 def problem_path(problem: Problem, under: str = "spec") -> str:

@@ -11,7 +11,7 @@ from rich.console import Console
 from rich.table import Table
 
 from app.commands.progress import progress_bar
-from app.commands.spec_input import DryRunOpt, OutOpt, SeedOpt, SpecArg, dry_run, refuse, resolve_spec
+from app.commands.spec_input import DryRunOpt, OutOpt, SeedOpt, SpecArg, WindOpt, dry_run, refuse, resolve_spec
 from app.spec import CaseError, JobKind
 
 if TYPE_CHECKING:
@@ -69,6 +69,7 @@ def tube(
         str | None, typer.Option("--tiles", help="Basemap URL template for tube.html (default: none, offline).")
     ] = None,
     dry: DryRunOpt = False,
+    wind: WindOpt = None,
 ) -> None:
     """Reachable tube by MOEA/D (8 subproblems per altitude): tube.geojson, rings.csv, metrics.json, PNGs, map."""
     from app.engine.reach import TubeSettings, compute_tube
@@ -78,7 +79,7 @@ def tube(
         if workers is not None and workers < 1:
             raise CaseError("--workers", f"must be >= 1, got {workers}")
         levels = None if altitudes is None else parse_altitudes(altitudes)
-        job = resolve_spec(JobKind.tube, spec, budget=budget, seed=seed, altitudes_m=levels)
+        job = resolve_spec(JobKind.tube, spec, wind, budget=budget, seed=seed, altitudes_m=levels)
         if dry:
             dry_run(job, workers)
             return

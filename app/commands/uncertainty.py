@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
@@ -10,7 +11,7 @@ from rich.console import Console
 from rich.table import Table
 
 from app.commands.progress import progress_bar
-from app.commands.spec_input import DryRunOpt, OutOpt, SeedOpt, SpecArg, dry_run, refuse, resolve_spec
+from app.commands.spec_input import DryRunOpt, OutOpt, SeedOpt, SpecArg, WindOpt, dry_run, refuse, resolve_spec
 from app.spec import CaseError, JobKind, MonteCarloSettings, SensitivitySettings
 
 if TYPE_CHECKING:
@@ -28,10 +29,12 @@ SecondOrderOpt = Annotated[
 ]
 
 
-def _resolved(console: Console, kind: JobKind, spec: str, dry: bool, **flags: Any) -> ResolvedJob | None:
+def _resolved(
+    console: Console, kind: JobKind, spec: str, dry: bool, wind: Path | None = None, **flags: Any
+) -> ResolvedJob | None:
     """The command's resolved job; None after a dry run printed it; exit 2 naming every problem."""
     try:
-        job = resolve_spec(kind, spec, **flags)
+        job = resolve_spec(kind, spec, wind, **flags)
     except CaseError as exc:
         raise refuse(console, exc) from None
     if dry:
@@ -49,13 +52,15 @@ def montecarlo(
     altitude: AltOpt = None,
     design: Annotated[str | None, typer.Option(help="'random' or 'sobol' (low discrepancy).")] = None,
     dry: DryRunOpt = False,
+    wind: WindOpt = None,
 ) -> None:
     """Monte Carlo target shooting: clouds, hulls, ellipses, CEP -> montecarlo.{json,geojson,png}."""
+    from app.engine.day import with_day
     from app.engine.montecarlo import run_montecarlo
     from app.engine.plots_uncertainty import plot_montecarlo
 
     console = Console(stderr=True)
-    job = _resolved(console, JobKind.montecarlo, spec, dry, n=n, seed=seed, altitudes_m=altitude, design=design)
+    job = _resolved(console, JobKind.montecarlo, spec, dry, wind, n=n, seed=seed, altitudes_m=altitude, design=design)
     if job is None:
         return
     try:
@@ -76,7 +81,7 @@ def montecarlo(
     except CaseError as exc:
         raise refuse(console, exc) from None
     out.mkdir(parents=True, exist_ok=True)
-    (out / "montecarlo.json").write_text(json.dumps(res.to_json(), indent=1))
+    (out / "montecarlo.json").write_text(json.dumps(with_day(case, res.to_json()), indent=1))
     (out / "montecarlo.geojson").write_text(json.dumps(geojson))
     plot_montecarlo(res, out / "montecarlo.png")
 
@@ -107,14 +112,16 @@ def sensitivity(
     altitude: AltOpt = None,
     second_order: SecondOrderOpt = None,
     dry: DryRunOpt = False,
+    wind: WindOpt = None,
 ) -> None:
     """Sobol' S1/ST of the landing distance and displacements -> sobol.json, sobol.png, sobol_map.png."""
+    from app.engine.day import with_day
     from app.engine.plots_uncertainty import plot_sobol_bars, plot_sobol_map
     from app.engine.sensitivity import LANDING_OUTPUT, run_sobol
 
     console = Console(stderr=True)
     flags = {"n": n, "seed": seed, "altitudes_m": altitude, "second_order": second_order}
-    job = _resolved(console, JobKind.sensitivity, spec, dry, **flags)
+    job = _resolved(console, JobKind.sensitivity, spec, dry, wind, **flags)
     if job is None:
         return
     try:
@@ -128,7 +135,7 @@ def sensitivity(
     except CaseError as exc:
         raise refuse(console, exc) from None
     out.mkdir(parents=True, exist_ok=True)
-    (out / "sobol.json").write_text(json.dumps(res.to_json(), indent=1))
+    (out / "sobol.json").write_text(json.dumps(with_day(job.case, res.to_json()), indent=1))
     land = res.indices[LANDING_OUTPUT]
     title = f"Sobol' indices of {LANDING_OUTPUT} (N = {res.n_base}; * = selected for the tube, any output)"
     plot_sobol_bars(land, out / "sobol.png", title, res.selected)

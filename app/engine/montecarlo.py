@@ -97,6 +97,10 @@ class AltitudeCloud:
         Successful runs that never crossed this altitude.
     stats : CloudStats
         Hulls, ellipses, mean, covariance, CEP.
+    nominal_time_s : float
+        Seconds after deployment at which the nominal descent crosses (NaN if unknown).
+    time_earliest_s, time_latest_s : float
+        First and last crossing of the cloud's runs, seconds after deployment (NaN without points).
     """
 
     altitude_m: float
@@ -106,6 +110,9 @@ class AltitudeCloud:
     nominal_north_m: float
     n_not_crossed: int
     stats: CloudStats
+    nominal_time_s: float = math.nan
+    time_earliest_s: float = math.nan
+    time_latest_s: float = math.nan
 
     @property
     def points_m(self) -> NDArray[np.float64]:
@@ -206,6 +213,7 @@ class MonteCarloResult:
                 "nominal_east_m": c.nominal_east_m,
                 "nominal_north_m": c.nominal_north_m,
                 "n_not_crossed": c.n_not_crossed,
+                **_times(c),
                 **c.stats.to_json(),
             }
             if include_points:
@@ -236,7 +244,14 @@ class MonteCarloResult:
             lon, lat = case.enu_to_lonlat(east_m, north_m)
             return np.asarray(lon, dtype=np.float64), np.asarray(lat, dtype=np.float64)
 
-        return build_geojson(self, to_lonlat)
+        from app.engine.day import with_day
+
+        return with_day(case, build_geojson(self, to_lonlat))
+
+
+def _times(c: AltitudeCloud) -> dict[str, float]:
+    """The crossing times of a cloud (seconds after deployment; NaN, later null, when unknown)."""
+    return {"time_earliest_s": c.time_earliest_s, "time_latest_s": c.time_latest_s}
 
 
 def _coords(to_lonlat: LonLat, ring_m: NDArray[np.float64]) -> list[list[float]]:
@@ -290,6 +305,7 @@ def build_geojson(result: MonteCarloResult, to_lonlat: LonLat) -> dict[str, Any]
                     "n_points": s.n_points,
                     "n_failed": result.n_failed,
                     "n_not_crossed": c.n_not_crossed,
+                    **_times(c),
                 },
             )
         )
@@ -298,7 +314,13 @@ def build_geojson(result: MonteCarloResult, to_lonlat: LonLat) -> dict[str, Any]
             features.append(
                 _feature(
                     {"type": "Point", "coordinates": _coords(to_lonlat, nominal)[0]},
-                    {**base, "kind": "nominal", "east_m": c.nominal_east_m, "north_m": c.nominal_north_m},
+                    {
+                        **base,
+                        "kind": "nominal",
+                        "east_m": c.nominal_east_m,
+                        "north_m": c.nominal_north_m,
+                        "time_s": c.nominal_time_s,
+                    },
                 )
             )
         if s.n_points >= 2:
@@ -396,7 +418,7 @@ def run_montecarlo(
     east, north, time_s, failed = (np.concatenate(a) for a in (E, N, T, F))
     if failed[0] or not np.isfinite(east[0, -1]):
         raise SamplingError("case", "the nominal simulation (u = 0) failed or did not land")
-    nom_e, nom_n = east[0], north[0]
+    nom_e, nom_n, nom_t = east[0], north[0], time_s[0]
     east, north, time_s, failed = east[1:], north[1:], time_s[1:], failed[1:]
     # Failed rows may carry partial crossings; they are excluded, never treated as data.
     east = np.where(failed[:, None], np.nan, east)
@@ -417,6 +439,9 @@ def run_montecarlo(
                 nominal_north_m=float(nom_n[j]),
                 n_not_crossed=int(np.count_nonzero(~ok & ~failed)),
                 stats=cloud_stats(pts, nominal if np.all(np.isfinite(nominal)) else None),
+                nominal_time_s=float(nom_t[j]),
+                time_earliest_s=float(np.min(time_s[ok, j])) if ok.any() else math.nan,
+                time_latest_s=float(np.max(time_s[ok, j])) if ok.any() else math.nan,
             )
         )
     if progress is not None:

@@ -59,6 +59,7 @@ from app.engine.dynamics import (
 )
 from app.engine.jit import njit
 from app.engine.wind import wind_components_mps
+from app.spec import ProfileAtmosphere
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -88,14 +89,13 @@ class CoreInputs:
 def density_table_for(case: Case) -> DensityTable:
     """The case's air density table, before `atmosphere.density_scale` and `density_pct`.
 
-    USSA76 for `case.atmosphere.model == "ussa1976"` (every case today). A day's atmosphere (issue 13:
-    the winds importer writes `{"model": "profile", "altitudes_m": [...], "density_kg_m3": [...]}`,
-    already blended into USSA76 above the sounding's top) is resampled onto the same grid, once per
-    profile, when the spec carries that model.
+    USSA76 for ``model: "ussa1976"``; a day's ``profile`` (``tubes wind import`` blends a sounding into
+    USSA76 above its top, and the spec checks that it spans the flight) is resampled onto the same
+    grid, once per profile. The scale and the density uncertainty multiply either table per row.
     """
     atm = case.atmosphere
-    if getattr(atm, "model", "ussa1976") == "profile":
-        return _profile_table(tuple(atm.altitudes_m), tuple(atm.density_kg_m3))  # type: ignore[attr-defined]
+    if isinstance(atm, ProfileAtmosphere):
+        return _profile_table(atm.altitudes_m, atm.density_kg_m3)
     return standard_density_table()
 
 
@@ -220,7 +220,7 @@ def core_inputs(case: Case, U: npt.ArrayLike | None = None) -> CoreInputs:
     row[P_CAPSULE_IZZ] = cap.inertia_kgm2[2]
     row[P_CAPSULE_CG_M] = cap.cg_from_hinge_m
     row[P_CAPSULE_CDS_M2] = cap.drag_area_m2
-    row[P_DENSITY_SCALE] = getattr(case.atmosphere, "density_scale", 1.0)  # a day's profile is absolute
+    row[P_DENSITY_SCALE] = case.atmosphere.density_scale
     row[P_WIND_SCALE] = 1.0
     row[P_GROUND_M] = case.ground_altitude_m
     row[P_MAX_TIME_S] = case.integrator.max_time_s

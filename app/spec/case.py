@@ -14,20 +14,34 @@ analyses call those, and stand-in maps (``app.engine.reach.LinearMap``) provide 
 from __future__ import annotations
 
 import itertools
+import json
 import math
 from collections.abc import Collection, Sequence
+from datetime import UTC, datetime
 from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Literal, Self
 
-from pydantic import Field, ModelWrapValidatorHandler, Strict, ValidationError, field_validator, model_validator
+from pydantic import (
+    BeforeValidator,
+    Field,
+    ModelWrapValidatorHandler,
+    Strict,
+    ValidationError,
+    ValidatorFunctionWrapHandler,
+    WrapValidator,
+    field_validator,
+    model_validator,
+)
 from pydantic_core import PydanticCustomError
 
 from app.spec.base import SpecModel, described, raise_problems, require
-from app.spec.errors import CaseError, Problem
+from app.spec.errors import CaseError, Problem, problems_of
 from app.spec.limits import (
     CROSS_FIELD_RULES,
     DENSEST_MATERIAL_KG_M3,
     LARGEST_CAPSULE_RADIUS_M,
     LIMITS,
+    MAX_PROFILE_ROWS,
+    MAX_PROVENANCE_CHARS,
     MAX_STEPS_PER_RUN,
     MIN_HINGE_DAMPING_TIME_S,
     Limit,
@@ -47,6 +61,57 @@ Moment = Annotated[float, Strict(), LIMITS["capsule.inertia_kgm2[]"]]
 WindAltitude = Annotated[float, Strict(), LIMITS["wind.altitudes_m[]"]]
 WindSpeed = Annotated[float, Strict(), LIMITS["wind.speed_mps[]"]]
 WindDirection = Annotated[float, Strict(), LIMITS["wind.direction_from_deg[]"]]
+ProfileAltitude = Annotated[float, Strict(), LIMITS["atmosphere.altitudes_m[]"]]
+ProfileDensity = Annotated[float, Strict(), LIMITS["atmosphere.density_kg_m3[]"]]
+ProfileTemperature = Annotated[float, Strict(), LIMITS["atmosphere.temperature_k[]"]]
+ProfilePressure = Annotated[float, Strict(), LIMITS["atmosphere.pressure_pa[]"]]
+
+
+def _json_document(value: Any) -> Any:
+    # Provenance is carried verbatim into every result: it must be JSON (no NaN) and small.
+    if not isinstance(value, dict):
+        return value  # the dict type check names it
+    try:
+        text = json.dumps(value, allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise PydanticCustomError("provenance_json", "must be a JSON object ({error})", {"error": str(exc)}) from None
+    if len(text) > MAX_PROVENANCE_CHARS:
+        raise PydanticCustomError(
+            "provenance_size",
+            "is {n} characters of JSON, more than {most}: provenance is carried into every result",
+            {"n": len(text), "most": MAX_PROVENANCE_CHARS},
+        )
+    return value
+
+
+#: Where a profile came from, as ``tubes wind import`` prints it (station or dataset, launch or valid
+#: time, file SHA-256, what was interpolated, extrapolated or held). Documentation: the engine ignores it,
+#: every result of the job carries it.
+Provenance = Annotated[dict[str, Any], BeforeValidator(_json_document)]
+_PROVENANCE = (
+    "Where this profile comes from, as `tubes wind import` prints it (station or dataset, time, file SHA-256, "
+    "what was interpolated or extrapolated); carried into every result, ignored by the engine."
+)
+
+
+def _utc(value: Any) -> Any:
+    # Strict mode takes only datetime objects; a spec (JSON) carries ISO 8601 text. A zone is required:
+    # a deployment time without one is ambiguous by up to a day.
+    if isinstance(value, str):
+        raw = value.strip()
+        try:
+            value = datetime.fromisoformat(raw[:-1] + "+00:00" if raw[-1:] in "Zz" else raw)
+        except ValueError:
+            raise PydanticCustomError(
+                "utc_format", "{text!r} is not ISO 8601; expected e.g. 2020-12-16T17:30:00Z", {"text": value}
+            ) from None
+    if isinstance(value, datetime):
+        if value.tzinfo is None or value.utcoffset() is None:
+            raise PydanticCustomError(
+                "utc_zone", "{text} has no zone: add Z (UTC) or an offset such as +08:00", {"text": value.isoformat()}
+            )
+        return value.astimezone(UTC)
+    return value
 
 
 class Capsule(SpecModel):
@@ -211,20 +276,107 @@ class Deployment(SpecModel):
     north_offset_m: Annotated[float, LIMITS["deployment.north_offset_m"]] = described(
         "Offset of the deployment point north of the origin, m.", default=0.0
     )
+    utc: Annotated[datetime, BeforeValidator(_utc)] | None = described(
+        "UTC time of the deployment (t = 0 of the simulation), ISO 8601 with a zone (`2020-12-16T17:30:00Z`, "
+        "stored in UTC). Optional: with it every crossing time of a result is also given in UTC (`time_utc`).",
+        default=None,
+    )
+
+
+_ATMOSPHERE_MODEL = "The atmosphere model: `ussa1976` (the standard, scaled) or `profile` (the day's table)."
 
 
 class StandardAtmosphere(SpecModel):
     """US Standard Atmosphere 1976, density scaled."""
 
-    model: Literal["ussa1976"] = described("The atmosphere model.", default="ussa1976")
+    model: Literal["ussa1976"] = described(_ATMOSPHERE_MODEL, default="ussa1976")
     density_scale: Annotated[float, LIMITS["atmosphere.density_scale"]] = described(
-        "Density multiplier (1 = standard).", default=1.0
+        "Density multiplier (1 = standard; the density uncertainty `density_pct` multiplies it again).", default=1.0
     )
+    provenance: Provenance | None = described(_PROVENANCE, default=None)
 
 
-# One model today. A tabulated day profile is added as another model with its own `model` tag and
-# this becomes Annotated[StandardAtmosphere | ProfileAtmosphere, Field(discriminator="model")].
-Atmosphere = StandardAtmosphere
+class ProfileAtmosphere(SpecModel):
+    """The day's atmosphere: density tabulated against altitude (`tubes wind import` makes one from a
+    sounding or a forecast column, blended into USSA76 above the data's top).
+
+    The engine interpolates the density linearly in its logarithm between rows; `density_scale` and the
+    density uncertainty (`density_pct`) multiply the whole table. The table must span the flight.
+    """
+
+    model: Literal["profile"] = described(_ATMOSPHERE_MODEL)
+    altitudes_m: Annotated[tuple[ProfileAltitude, ...], Strict(False)] = described(
+        "Altitudes above sea level (geometric) of the table's rows, m (strictly increasing).",
+        min_length=2,
+        max_length=MAX_PROFILE_ROWS,
+    )
+    density_kg_m3: Annotated[tuple[ProfileDensity, ...], Strict(False)] = described(
+        "Air density at each altitude (moist air: virtual temperature), kg/m3.",
+        min_length=2,
+        max_length=MAX_PROFILE_ROWS,
+    )
+    temperature_k: Annotated[tuple[ProfileTemperature, ...], Strict(False)] | None = described(
+        "Air temperature at each altitude, K (documentation: the engine reads the density).",
+        default=None,
+        max_length=MAX_PROFILE_ROWS,
+    )
+    pressure_pa: Annotated[tuple[ProfilePressure, ...], Strict(False)] | None = described(
+        "Air pressure at each altitude, Pa (documentation: the engine reads the density).",
+        default=None,
+        max_length=MAX_PROFILE_ROWS,
+    )
+    density_scale: Annotated[float, LIMITS["atmosphere.density_scale"]] = described(
+        "Multiplier of the whole table (1 = as measured; the density uncertainty `density_pct` multiplies it again).",
+        default=1.0,
+    )
+    provenance: Provenance | None = described(_PROVENANCE, default=None)
+
+    @model_validator(mode="after")
+    def _a_table(self) -> Self:
+        problems = [
+            Problem(("altitudes_m", i + 1), f"{b:g} m does not lie above {a:g} m: altitudes must strictly increase")
+            for i, (a, b) in enumerate(itertools.pairwise(self.altitudes_m))
+            if b <= a
+        ]
+        n = len(self.altitudes_m)
+        for key in ("density_kg_m3", "temperature_k", "pressure_pa"):
+            values = getattr(self, key)
+            if values is not None and len(values) != n:
+                problems.append(Problem((key,), f"has {len(values)} values for {n} altitudes: lists of equal length"))
+        raise_problems("ProfileAtmosphere", problems)
+        return self
+
+
+_ATMOSPHERES: dict[str, type[StandardAtmosphere | ProfileAtmosphere]] = {
+    "ussa1976": StandardAtmosphere,
+    "profile": ProfileAtmosphere,
+}
+
+
+def _one_atmosphere(value: Any, handler: ValidatorFunctionWrapHandler) -> Any:
+    """Validate by the ``model`` tag (``ussa1976`` when absent, as before profiles existed), with every
+    problem located in the atmosphere itself (``atmosphere.density_kg_m3[3]``): pydantic's own tagged
+    union would put the tag into the path (``atmosphere.profile.density_kg_m3[3]``)."""
+    if not isinstance(value, dict):
+        return handler(value)  # a model instance passes; anything else gets pydantic's type error
+    tag = value.get("model", "ussa1976")
+    model = _ATMOSPHERES.get(tag) if isinstance(tag, str) else None
+    if model is None:
+        raise_problems(
+            "Atmosphere", [Problem(("model",), f"{tag!r} is not an atmosphere model; expected one of {list(_ATMOSPHERES)}")]
+        )
+        raise AssertionError("unreachable")  # raise_problems raised
+    try:
+        return model.model_validate(value)
+    except ValidationError as exc:
+        raise_problems("Atmosphere", problems_of(exc))
+        raise
+
+
+#: The case's atmosphere: the standard (default) or the day's tabulated profile, told apart by ``model``.
+Atmosphere = Annotated[
+    StandardAtmosphere | ProfileAtmosphere, Field(discriminator="model"), WrapValidator(_one_atmosphere)
+]
 
 
 class Wind(SpecModel):
@@ -239,6 +391,7 @@ class Wind(SpecModel):
     direction_from_deg: Annotated[tuple[WindDirection, ...], Strict(False)] = described(
         "Direction the wind blows FROM at each altitude, deg clockwise from north.", min_length=1, max_length=500
     )
+    provenance: Provenance | None = described(_PROVENANCE, default=None)
 
     @model_validator(mode="after")
     def _a_table(self) -> Self:
@@ -469,11 +622,36 @@ def case_problems(case: Case) -> list[Problem]:
             Problem(("model", "hinge_damping_nms"), f"{c:g} N m s stops the swing in {swing_kgm2 / c:.3g} s: "
                     f"{CROSS_FIELD_RULES['model.hinge_damping_nms']}")
         )  # fmt: skip
+    problems += _profile_span(case)
     seen: set[str] = set()
     for i, p in enumerate(case.uncertainty):
         if p.name in seen:
             problems.append(Problem(("uncertainty", i, "name"), f"parameter {p.name!r} is listed twice"))
         seen.add(p.name)
+    return problems
+
+
+def _profile_span(case: Case, top_m: float | None = None) -> list[Problem]:
+    """A day's profile must span the flight: the engine holds its end values outside it, which would fly
+    a tropospheric density aloft (or the top's thin air near the ground)."""
+    atm = case.atmosphere
+    if not isinstance(atm, ProfileAtmosphere):
+        return []
+    low, high = atm.altitudes_m[0], atm.altitudes_m[-1]
+    ground = case.ground_altitude_m
+    top = case.deployment.altitude_m if top_m is None else top_m
+    problems = []
+    if low > ground:
+        problems.append(
+            Problem(("atmosphere", "altitudes_m", 0), f"{low:g} m is above the ground ({ground:g} m): the profile "
+                    "must reach down to it (import with the ground altitude: `--ground-m` or `ground_m`)")
+        )  # fmt: skip
+    if high < top:
+        problems.append(
+            Problem(("atmosphere", "altitudes_m", len(atm.altitudes_m) - 1), f"{high:g} m is below the "
+                    f"{'highest ' if top_m is not None else ''}deployment ({top:g} m): the profile must reach up to it "
+                    "(the importer blends a sounding into USSA76 up to 40 km)")
+        )  # fmt: skip
     return problems
 
 
@@ -516,4 +694,6 @@ def _parameter_box(case: Case, i: int, p: UncertainParameter) -> list[Problem]:
             Problem(where, f"+-{hw:g} m takes the deployment down to {lo:g} m, not above the ground "
                     f"({case.ground_altitude_m:g} m)")
         )  # fmt: skip
+    if p.name == "deployment_altitude_m":
+        problems += _profile_span(case, top_m=hi)
     return problems

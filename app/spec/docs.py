@@ -10,6 +10,7 @@ import sys
 import types
 from collections.abc import Iterator
 from dataclasses import dataclass
+from datetime import datetime
 from pathlib import Path
 from typing import Annotated, Any, Literal, Union, get_args, get_origin
 
@@ -71,7 +72,9 @@ def _type_name(tp: Any) -> str:
     if origin is tuple:
         return f"list of {_type_name(_unwrap(get_args(tp)[0])[0])}"
     if origin is dict:
-        return "object of strings"
+        return "object of strings" if _unwrap(get_args(tp)[1])[0] is str else "JSON object"
+    if tp is datetime:
+        return "string (ISO 8601 date-time with a zone)"
     return {float: "number", int: "integer", str: "string", bool: "boolean"}.get(tp, getattr(tp, "__name__", str(tp)))
 
 

@@ -204,6 +204,28 @@ LIMITS: dict[str, Limit] = {
         "",
         "the day's density departs from the standard by tens of percent, never by a factor of 10 or 3",
     ),
+    "atmosphere.altitudes_m[]": ALTITUDE,
+    "atmosphere.density_kg_m3[]": Limit(
+        1e-6,
+        2.0,
+        "kg/m3",
+        "the densest air on Earth (about 1.6 kg/m3: -60 C at 1080 hPa) is under 2; below 1e-6 kg/m3 (about "
+        "90 km up) no canopy carries anything and the table holds vacuum",
+    ),
+    "atmosphere.temperature_k[]": Limit(
+        100.0,
+        350.0,
+        "K",
+        "the coldest air below 80 km (the polar summer mesopause, about 130 K) and the hottest surface air "
+        "measured (330 K, Death Valley), with a margin",
+    ),
+    "atmosphere.pressure_pa[]": Limit(
+        1e-3,
+        120_000.0,
+        "Pa",
+        "the highest sea-level pressure measured is 108,480 Pa (Agata, 1968), about 106,000 Pa on the Dead "
+        "Sea shore; at 80 km the pressure is about 1 Pa",
+    ),
     "wind.altitudes_m[]": ALTITUDE,
     "wind.speed_mps[]": Limit(
         0.0, 150.0, "m/s", "above 150 m/s (jet-stream record about 110 m/s) is outside any recovery weather"
@@ -268,6 +290,15 @@ MIN_HINGE_DAMPING_TIME_S = 0.05
 #: (app.engine.integrate), so max_time_s / max_step_s beyond it can never be flown to the end.
 MAX_STEPS_PER_RUN = 2_000_000
 
+#: Longest JSON text of one provenance object (``wind.provenance``, ``atmosphere.provenance``): it is
+#: documentation carried into every result of the job, so it must stay small beside the rings; the
+#: importer's record of a 5,000-level sounding (every dropped level named) is under 30 kB.
+MAX_PROVENANCE_CHARS = 100_000
+#: Most rows of a tabulated profile (wind or atmosphere): the importer keeps at most 300 measured
+#: levels and adds at most 160 rows below and above them (app.winds.density); 500 rows cover 0 to 50 km
+#: every 100 m, finer than any descent needs.
+MAX_PROFILE_ROWS = 500
+
 #: Every rule that bounds one field by others, by the path it is reported at, with its reason.
 CROSS_FIELD_RULES: dict[str, str] = {
     "capsule.inertia_kgm2[]": (
@@ -285,6 +316,11 @@ CROSS_FIELD_RULES: dict[str, str] = {
     "stages[].reefed_drag_area_m2": "reefed <= full drag area",
     "deployment.altitude_m": "above the ground",
     "wind.altitudes_m[]": "strictly increasing; speed_mps and direction_from_deg of the same length",
+    "atmosphere.altitudes_m[]": (
+        "a profile: strictly increasing, density_kg_m3 (and temperature_k, pressure_pa when given) of the "
+        "same length; it spans the flight, from at or below the ground to at or above the highest deployment "
+        "(the engine would hold the end values outside it)"
+    ),
     "uncertainty[].name": "each parameter listed once; its unit is the registry's",
     "uncertainty[].half_width": (
         "for a job that varies it, every value the box reaches stays within the limit of what it "

@@ -62,6 +62,8 @@ def _set(spec: dict[str, Any], path: str, value: Any) -> tuple[str | int, ...]:
         main = len(spec["stages"]) - 1
         spec["stages"][main]["trigger"] = {"kind": "altitude", "value_m": value}
         return ("stages", main, "trigger", "altitude", "value_m")
+    if path.startswith("atmosphere.") and path != "atmosphere.density_scale":
+        spec["atmosphere"] = _standard_profile()  # a field of the day's table: the standard written as one
     node: Any = spec
     loc: list[str | int] = []
     parts = path.split(".")
@@ -79,6 +81,21 @@ def _set(spec: dict[str, Any], path: str, value: Any) -> tuple[str | int, ...]:
         return (*loc, last[:-2], 0)
     node[last] = value
     return (*loc, last)
+
+
+def _standard_profile() -> dict[str, Any]:
+    """USSA76 as a day's profile (`atmosphere.model: profile`) from below the ground to above the deployment."""
+    from app.engine.atmosphere import standard_atmosphere
+
+    z = np.arange(-500.0, 30_001.0, 500.0)
+    t, p, rho = standard_atmosphere(z)
+    return {
+        "model": "profile",
+        "altitudes_m": z.tolist(),
+        "density_kg_m3": rho.tolist(),
+        "temperature_k": t.tolist(),
+        "pressure_pa": p.tolist(),
+    }
 
 
 def _names(actual: list[Any], expected: tuple[str | int, ...]) -> bool:

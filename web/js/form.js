@@ -5,6 +5,7 @@
 import { state, say } from "./state.js";
 import { API, apiKey, problemsOf, reason, request, jobIdOf } from "./api.js";
 import { $, el, fmtDuration, fmtInt, parseList } from "./util.js";
+import { applySounding, clearSounding } from "./profile.js";
 
 // The paper's five altitudes (section 5.1; app/engine/reach/settings.py PAPER_ALTITUDES_M): the
 // default rings, down to the ground, which is the landing footprint a team needs first.
@@ -13,6 +14,15 @@ var JOB_FIELDS = [
   ["budget", "job-budget", "Budget", 1], ["seed", "job-seed", "Seed", 0], ["n", "job-n", "Monte Carlo n", 1],
   ["population", "job-population", "Population", 4], ["generations", "job-generations", "Generations", 1],
 ];
+// The deployment's place, state and time: [spec.deployment key, input id, label, min, max] (the spec's
+// limits, app/spec/limits.py; the server checks them again and names the field).
+var DEPLOYMENT_FIELDS = [
+  ["latitude_deg", "dep-lat", "Latitude", -89, 89], ["longitude_deg", "dep-lon", "Longitude", -180, 180],
+  ["altitude_m", "dep-alt", "Altitude", -500, 80000], ["speed_mps", "dep-speed", "Speed", 0, 1000],
+  ["heading_deg", "dep-heading", "Heading", -360, 360], ["flight_path_angle_deg", "dep-fpa", "Flight-path angle", -90, 90],
+];
+// ISO 8601 with a zone: the server refuses a time without one (ambiguous by up to a day).
+var UTC_PATTERN = /^\d{4}-\d{2}-\d{2}[T ]\d{2}:\d{2}(:\d{2}(\.\d+)?)?(Z|[+-]\d{2}:?\d{2})$/i;
 var KIND_LABELS = { tube: "tube", montecarlo: "Monte Carlo", sensitivity: "sensitivity", simulate: "simulate" };
 
 /** The case's ring altitudes: the paper's that every descent in the box crosses, and the ground. */
@@ -51,6 +61,10 @@ export function fillForm(spec) {
   $("job-altitudes").value = (job.altitudes_m || defaultAltitudes(spec)).join(", ");
   // Job settings stay empty unless the case sets them: the server's defaults (its fast method) apply.
   JOB_FIELDS.forEach(function (f) { $(f[1]).value = job[f[0]] !== undefined ? job[f[0]] : ""; });
+  var dep = spec.deployment || {};
+  DEPLOYMENT_FIELDS.forEach(function (f) { $(f[1]).value = dep[f[0]] !== undefined ? dep[f[0]] : ""; });
+  $("dep-utc").value = dep.utc || "";
+  clearSounding(true);
   $("case-name").textContent = spec.name || "";
   clearProblems();
 }
@@ -94,6 +108,12 @@ export function fieldFor(loc) {
     return { altitudes_m: $("wind-altitudes"), speed_mps: $("wind-speed"), direction_from_deg: $("wind-direction") }[l[2]]
       || (l.length === 2 ? $("wind-speed") : null);
   }
+  if (l[1] === "deployment") {
+    if (l[2] === "utc") return $("dep-utc");
+    var d = DEPLOYMENT_FIELDS.filter(function (x) { return x[0] === l[2]; })[0];
+    return d ? $(d[1]) : null;
+  }
+  if (l[1] === "atmosphere") return $("sounding-file");
   if (l[1] === "uncertainty" && typeof l[2] === "number") {
     return document.querySelector("#uncertainty-table input[data-index='" + l[2] + "']");
   }
@@ -175,7 +195,23 @@ export function readForm() {
     bad($("wind-speed"), "spec.wind", "Wind altitudes, speeds and directions need the same number of values (" +
       windAlts.length + ", " + speeds.length + ", " + dirs.length + ")");
   }
-  spec.wind = Object.assign({}, spec.wind, { altitudes_m: windAlts, speed_mps: speeds, direction_from_deg: dirs });
+  var formWind = { altitudes_m: windAlts, speed_mps: speeds, direction_from_deg: dirs };
+  spec.wind = Object.assign({}, spec.wind, formWind);
+  delete spec.wind.provenance;  // the case's provenance is not the typed lists'; an import's comes back below
+  applySounding(spec, formWind);
+
+  spec.deployment = Object.assign({}, spec.deployment);
+  DEPLOYMENT_FIELDS.forEach(function (f) {
+    var input = $(f[1]), text = input.value.trim(), v = Number(text);
+    if (text === "" || !isFinite(v)) bad(input, "spec.deployment." + f[0], f[2] + " is needed (a number)");
+    else if (v < f[3] || v > f[4]) bad(input, "spec.deployment." + f[0], f[2] + " must lie in [" + f[3] + ", " + f[4] + "]");
+    else spec.deployment[f[0]] = v;
+  });
+  var utc = $("dep-utc").value.trim();
+  if (utc && !UTC_PATTERN.test(utc)) {
+    bad($("dep-utc"), "spec.deployment.utc", "UTC time must be ISO 8601 with a zone, e.g. 2020-12-16T17:30:00Z");
+  } else if (utc) spec.deployment.utc = utc;
+  else delete spec.deployment.utc;
 
   document.querySelectorAll("#uncertainty-table input[type=number]").forEach(function (input) {
     var i = Number(input.getAttribute("data-index")), v = Number(input.value);

@@ -100,7 +100,9 @@ function timesLine(p) {
   var parts = [];
   if (e !== null && l !== null) parts.push(fmtT(e) + " – " + fmtT(l));
   if (n !== null) parts.push("nominal " + fmtT(n));
-  var utc = typeof p.utc_nominal === "string" ? " (" + escapeHtml(p.utc_nominal) + ")" : "";
+  // The UTC twin of the nominal crossing (app/engine/day.py) when the spec gave deployment.utc.
+  var when = typeof p.time_nominal_utc === "string" ? p.time_nominal_utc : p.utc_nominal;
+  var utc = typeof when === "string" ? " (" + escapeHtml(when) + ")" : "";
   return "<br>crossing " + parts.join(", ") + utc;
 }
 
@@ -221,7 +223,8 @@ function drawLanding(res, f, ground) {
   var p = f.properties || {}, pos = fmtLatLon(ll[0], ll[1]);
   var html = "<b>Nominal landing point</b>" + (ground !== null ? " on the ground, " + fmtAlt(ground) : "") +
     "<br>" + escapeHtml(pos.decimal) + "<br>" + escapeHtml(pos.dm) +
-    (num(p.time_s) !== null ? "<br>" + fmtT(p.time_s) + " after deployment" : "") + timesLine(p);
+    (num(p.time_s) !== null ? "<br>" + fmtT(p.time_s) + " after deployment" +
+      (typeof p.time_utc === "string" ? " (" + escapeHtml(p.time_utc) + ")" : "") : "") + timesLine(p);
   add(res, L.circleMarker(ll, {
     radius: 6, color: "#fff", weight: 2, fillColor: ACCENTS.landing, fillOpacity: 1, className: "tube-landing",
   }).bindTooltip(html), "landing");

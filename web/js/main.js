@@ -8,7 +8,8 @@
  *   GET  /api/v1/jobs[/{id}]         job list / one job (status, progress 0..1, stage, eta_s)
  *   DELETE /api/v1/jobs/{id}         cancel
  *   GET  /api/v1/jobs/{id}/result    GeoJSON FeatureCollection ([lon, lat]); ?format=kml|czml
- * Modules: form (the job form and its problems), jobs (list, polling, opening), layers (drawing a
+ *   POST /api/v1/winds/import        the day's sounding or forecast file -> wind + atmosphere + provenance
+ * Modules: form (the job form and its problems), profile (the day's sounding and its chart), jobs (list, polling, opening), layers (drawing a
  * result), slider, sensitivity (charts), controls (cursor, copy, measure, north, scales, legend),
  * basemap (tiles or the offline world), palette (shared with the Python exports).
  */
@@ -23,6 +24,7 @@ import { loadCase, scheduleEstimate, setKindLabel, submitForm } from "./form.js"
 import { openJob, poll, renderJobs, startClock, waitFor } from "./jobs.js";
 import { interpolateRing, ringArea, distanceBearing } from "./geo.js";
 import { showResult } from "./layers.js";
+import { setUpSounding } from "./profile.js";
 import { $ } from "./util.js";
 
 function setUpMap() {
@@ -107,6 +109,7 @@ async function start() {
   $("job-form").addEventListener("input", scheduleEstimate);
   $("job-form").addEventListener("change", scheduleEstimate);
   $("job-kind").addEventListener("change", setKindLabel);
+  setUpSounding();
   setKindLabel();
   $("open-form").onsubmit = function (e) { e.preventDefault(); openJob($("open-id").value); };
   $("refresh-jobs").onclick = function () { poll(); };

@@ -6,10 +6,13 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
+from datetime import datetime
 from typing import Any
 
 import numpy as np
 
+from app.engine.case import Case
+from app.engine.day import day_properties, with_crossing_utc, with_day
 from app.engine.reach.model import DescentModel, FloatArray, Progress, _nominal_track, _to_lonlat
 from app.engine.reach.settings import TubeSettings
 from app.engine.reach.subproblem import SubproblemResult
@@ -84,6 +87,11 @@ class TubeResult:
         Set by :func:`compute_tube`.
     workers : int or None
         Processes used by :func:`compute_tube`.
+    day : dict
+        The day's context of the case (``app.engine.day.day_properties``: provenance of the wind and
+        atmosphere, the deployment's UTC); empty for a stand-in model.
+    deployment_utc : datetime or None
+        The deployment's UTC time, for the UTC twins of crossing times in metrics.json.
     """
 
     settings: TubeSettings
@@ -100,6 +108,8 @@ class TubeResult:
     subproblem_summary: tuple[dict[str, Any], ...] = field(default=(), repr=False)
     wall_time_s: float | None = None
     workers: int | None = None
+    day: dict[str, Any] = field(default_factory=dict)
+    deployment_utc: datetime | None = None
 
     def ring(self, altitude_m: float) -> Ring:
         """The ring at an altitude (a job altitude, or interpolated between them)."""
@@ -117,7 +127,7 @@ class TubeResult:
     def metrics(self) -> dict[str, Any]:
         """The ``metrics.json`` document."""
         s = self.settings
-        return {
+        doc = {
             "method": "MOEA/D (pymoo, Tchebycheff), 8 quadrant subproblems per altitude, rings from the "
             "union archive of all subproblems; Monte Carlo target shooting for comparison",
             "simulations": int(self.simulations.get("total", 0)),
@@ -144,7 +154,9 @@ class TubeResult:
             "workers": self.workers,
             "settings": s.to_dict(),
             "altitudes": [m.to_dict() for m in self.altitude_metrics],
+            **self.day,
         }
+        return dict(with_crossing_utc(doc, self.deployment_utc))
 
     def _metric(self, altitude_m: float) -> AltitudeMetrics:
         for m in self.altitude_metrics:
@@ -213,7 +225,7 @@ class TubeResult:
                 "properties": {"kind": "landing", "altitude_m": round(float(h_m[-1]), 2)},
             }
         )
-        return {"type": "FeatureCollection", "features": features}
+        return with_day(case, {"type": "FeatureCollection", "features": features})
 
 
 def _montecarlo(
@@ -341,4 +353,6 @@ def assemble_tube(
         evaluations=sum(r.evaluations for r in results),
         n_failed=sum(r.n_failed for r in results),
         subproblem_summary=summary,
+        day=day_properties(case) if isinstance(case, Case) else {},
+        deployment_utc=case.deployment.utc if isinstance(case, Case) else None,
     )
