@@ -67,6 +67,22 @@ ProfileTemperature = Annotated[float, Strict(), LIMITS["atmosphere.temperature_k
 ProfilePressure = Annotated[float, Strict(), LIMITS["atmosphere.pressure_pa[]"]]
 
 
+def table_problems(altitudes_m: Sequence[float], columns: dict[str, Sequence[float] | None]) -> list[Problem]:
+    """A profile's rules: altitudes strictly increasing, every given column one value per altitude."""
+    problems = [
+        Problem(("altitudes_m", i + 1), f"{b:g} m does not lie above {a:g} m: altitudes must strictly increase")
+        for i, (a, b) in enumerate(itertools.pairwise(altitudes_m))
+        if b <= a
+    ]
+    n = len(altitudes_m)
+    problems += [
+        Problem((key,), f"has {len(values)} values for {n} altitudes: lists of equal length")
+        for key, values in columns.items()
+        if values is not None and len(values) != n
+    ]
+    return problems
+
+
 def _json_document(value: Any) -> Any:
     # Provenance is carried verbatim into every result: it must be JSON (no NaN) and small.
     if not isinstance(value, dict):
@@ -333,17 +349,12 @@ class ProfileAtmosphere(SpecModel):
 
     @model_validator(mode="after")
     def _a_table(self) -> Self:
-        problems = [
-            Problem(("altitudes_m", i + 1), f"{b:g} m does not lie above {a:g} m: altitudes must strictly increase")
-            for i, (a, b) in enumerate(itertools.pairwise(self.altitudes_m))
-            if b <= a
-        ]
-        n = len(self.altitudes_m)
-        for key in ("density_kg_m3", "temperature_k", "pressure_pa"):
-            values = getattr(self, key)
-            if values is not None and len(values) != n:
-                problems.append(Problem((key,), f"has {len(values)} values for {n} altitudes: lists of equal length"))
-        raise_problems("ProfileAtmosphere", problems)
+        columns = {
+            "density_kg_m3": self.density_kg_m3,
+            "temperature_k": self.temperature_k,
+            "pressure_pa": self.pressure_pa,
+        }
+        raise_problems("ProfileAtmosphere", table_problems(self.altitudes_m, columns))
         return self
 
 
@@ -395,18 +406,8 @@ class Wind(SpecModel):
 
     @model_validator(mode="after")
     def _a_table(self) -> Self:
-        problems = [
-            Problem(("altitudes_m", i + 1), f"{b:g} m does not lie above {a:g} m: altitudes must strictly increase")
-            for i, (a, b) in enumerate(itertools.pairwise(self.altitudes_m))
-            if b <= a
-        ]
-        n = len(self.altitudes_m)
-        for key in ("speed_mps", "direction_from_deg"):
-            if len(getattr(self, key)) != n:
-                problems.append(
-                    Problem((key,), f"has {len(getattr(self, key))} values for {n} altitudes: lists of equal length")
-                )
-        raise_problems("Wind", problems)
+        columns = {"speed_mps": self.speed_mps, "direction_from_deg": self.direction_from_deg}
+        raise_problems("Wind", table_problems(self.altitudes_m, columns))
         return self
 
 

@@ -293,16 +293,15 @@ def test_a_singular_and_a_diverging_row_fail_alone_in_a_batch() -> None:
 
 
 def test_a_day_profile_in_the_case_becomes_the_density_table() -> None:
-    # The spec will carry a sounding as atmosphere {"model": "profile", ...}; the engine reads it so.
-    from types import SimpleNamespace
-
+    # The spec carries a sounding as atmosphere {"model": "profile", ...}; the engine reads it so.
+    from app.engine import Case
     from app.engine.uncertainty import density_table_for
 
     z = [1000.0, 5000.0, 12_000.0]
     rho = [1.0, 0.7, 0.3]
-    table = density_table_for(
-        SimpleNamespace(atmosphere=SimpleNamespace(model="profile", altitudes_m=z, density_kg_m3=rho))
-    )  # type: ignore[arg-type]
+    d = load_case("ce5").to_dict()
+    d["atmosphere"] = {"model": "profile", "altitudes_m": z, "density_kg_m3": rho}
+    table = density_table_for(Case.from_dict(d))
     np.testing.assert_allclose(table.at(np.array(z)), rho, rtol=1e-12)
     assert density_table_for(load_case("ce5")) is standard_density_table()
 

@@ -75,11 +75,17 @@ def test_profile_problems_are_named_at_their_item_without_the_union_tag() -> Non
     d = ce5()
     prof = standard_profile()
     prof["density_kg_m3"][3] = -0.2
-    prof["altitudes_m"][5] = prof["altitudes_m"][4]
-    prof["temperature_k"] = prof["temperature_k"][:-1]
+    prof["density_kg_m3"][7] = 2.5
     d["atmosphere"] = prof
     found = problems(d)
     assert "atmosphere.density_kg_m3[3]" in found and "kg/m3" in found["atmosphere.density_kg_m3[3]"], found
+    assert "atmosphere.density_kg_m3[7]" in found
+    # The table's own rules (checked once every value is valid), every broken one at once:
+    prof = standard_profile()
+    prof["altitudes_m"][5] = prof["altitudes_m"][4]
+    prof["temperature_k"] = prof["temperature_k"][:-1]
+    d["atmosphere"] = prof
+    found = {**found, **problems(d)}
     assert "strictly increase" in found["atmosphere.altitudes_m[5]"]
     assert "equal length" in found["atmosphere.temperature_k"]
     assert not any(".profile." in f for f in found), found
@@ -134,7 +140,7 @@ def test_provenance_must_be_small_json() -> None:
 
 def test_the_docs_table_lists_the_new_fields_with_their_limits() -> None:
     rows = {r.path: r for r in field_rows()}
-    for path in ("atmosphere.altitudes_m[]", "atmosphere.density_kg_m3[]", "atmosphere.temperature_k[]"):
+    for path in ("atmosphere.altitudes_m", "atmosphere.density_kg_m3", "atmosphere.temperature_k"):
         assert rows[path].limit is not None and rows[path].limit.reason, path
     assert rows["atmosphere.provenance"].type == "JSON object"
     assert rows["wind.provenance"].type == "JSON object"
