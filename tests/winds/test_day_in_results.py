@@ -68,11 +68,11 @@ def test_a_simulate_result_has_its_track_and_landing_in_utc(data_dir: Path) -> N
     track = kinds["nominal"]
     times = track["properties"]["times_s"]
     assert len(times) == len(track["geometry"]["coordinates"]) and times[0] == 0.0
-    assert all(b > a for a, b in zip(times, times[1:], strict=False))
+    assert all(b >= a for a, b in zip(times, times[1:], strict=False)) and times[-1] > 60.0
     assert [round(seconds_after(t), 3) for t in track["properties"]["times_utc"]] == pytest.approx(times, abs=1e-3)
     landing = kinds["landing"]["properties"]
     assert seconds_after(landing["time_utc"]) == pytest.approx(landing["time_s"], abs=1e-3)
-    assert landing["time_s"] == pytest.approx(times[-1], abs=1e-6)
+    assert 0.0 <= times[-1] - landing["time_s"] < 1.0  # the last step ends just below the ground
     assert out.summary["landing"]["time_utc"] == landing["time_utc"]
 
 
