@@ -78,7 +78,9 @@ def trajectory_geojson(case: Case, tr: Trajectory) -> dict[str, Any]:
     """The nominal trajectory as a LineString (lon, lat, altitude) and its landing Point."""
     times = [round(float(t), 3) for t in tr.time_s]
     feats = [
-        linestring_feature(tr.lon_deg, tr.lat_deg, {"kind": "nominal", "case": case.name, "times_s": times}, tr.altitude_m)
+        linestring_feature(
+            tr.lon_deg, tr.lat_deg, {"kind": "nominal", "case": case.name, "times_s": times}, tr.altitude_m
+        )
     ]
     if tr.landed:
         feats.append(

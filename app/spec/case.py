@@ -16,7 +16,7 @@ from __future__ import annotations
 import itertools
 import json
 import math
-from collections.abc import Collection, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from datetime import UTC, datetime
 from typing import TYPE_CHECKING, Annotated, Any, ClassVar, Literal, Self
 
@@ -67,7 +67,7 @@ ProfileTemperature = Annotated[float, Strict(), LIMITS["atmosphere.temperature_k
 ProfilePressure = Annotated[float, Strict(), LIMITS["atmosphere.pressure_pa[]"]]
 
 
-def table_problems(altitudes_m: Sequence[float], columns: dict[str, Sequence[float] | None]) -> list[Problem]:
+def table_problems(altitudes_m: Sequence[float], columns: Mapping[str, Sequence[float] | None]) -> list[Problem]:
     """A profile's rules: altitudes strictly increasing, every given column one value per altitude."""
     problems = [
         Problem(("altitudes_m", i + 1), f"{b:g} m does not lie above {a:g} m: altitudes must strictly increase")
@@ -374,7 +374,8 @@ def _one_atmosphere(value: Any, handler: ValidatorFunctionWrapHandler) -> Any:
     model = _ATMOSPHERES.get(tag) if isinstance(tag, str) else None
     if model is None:
         raise_problems(
-            "Atmosphere", [Problem(("model",), f"{tag!r} is not an atmosphere model; expected one of {list(_ATMOSPHERES)}")]
+            "Atmosphere",
+            [Problem(("model",), f"{tag!r} is not an atmosphere model; expected one of {list(_ATMOSPHERES)}")],
         )
         raise AssertionError("unreachable")  # raise_problems raised
     try:

@@ -73,7 +73,10 @@ def cold_dense_sounding_csv() -> bytes:
     z = np.arange(1000.0, 16_001.0, 250.0)
     t, p, _ = standard_atmosphere(z)
     rows = ["# reference: ASL geometric", "altitude_m,speed_mps,direction_deg,pressure_pa,temperature_k"]
-    rows += [f"{h:.0f},{4.0 + h / 1000.0:.2f},{270.0 + h / 400.0:.1f},{pa:.2f},{k / 1.15:.4f}" for h, pa, k in zip(z, p, t)]
+    rows += [
+        f"{h:.0f},{4.0 + h / 1000.0:.2f},{270.0 + h / 400.0:.1f},{pa:.2f},{k / 1.15:.4f}"
+        for h, pa, k in zip(z, p, t, strict=False)
+    ]
     return ("\n".join(rows) + "\n").encode()
 
 

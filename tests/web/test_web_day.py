@@ -5,6 +5,7 @@ wind and atmosphere (with provenance) in the submitted spec and in the job's res
 from __future__ import annotations
 
 import hashlib
+import itertools
 from pathlib import Path
 from typing import Any
 from urllib.parse import parse_qs, urlsplit
@@ -56,7 +57,7 @@ def test_a_sounding_is_drawn_before_submit_and_goes_into_the_job(
     assert pg.locator("g.profile-direction circle").count() == n
     xy = points(pg, "polyline.profile-speed")
     # Altitude goes up the chart (SVG y down) and speed to the right: the fastest level is the rightmost.
-    assert all(b[1] < a[1] for a, b in zip(xy, xy[1:], strict=False))
+    assert all(b[1] < a[1] for a, b in itertools.pairwise(xy))
     fastest = max(range(n), key=lambda i: imported["wind"]["speed_mps"][i])
     assert max(range(n), key=lambda i: xy[i][0]) == fastest
     status = pg.inner_text("#sounding-status")

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import copy
 import hashlib
+import itertools
 import json
 from collections.abc import Iterator
 from datetime import datetime, timedelta
@@ -68,7 +69,7 @@ def test_a_simulate_result_has_its_track_and_landing_in_utc(data_dir: Path) -> N
     track = kinds["nominal"]
     times = track["properties"]["times_s"]
     assert len(times) == len(track["geometry"]["coordinates"]) and times[0] == 0.0
-    assert all(b >= a for a, b in zip(times, times[1:], strict=False)) and times[-1] > 60.0
+    assert all(b >= a for a, b in itertools.pairwise(times)) and times[-1] > 60.0
     assert [round(seconds_after(t), 3) for t in track["properties"]["times_utc"]] == pytest.approx(times, abs=1e-3)
     landing = kinds["landing"]["properties"]
     assert seconds_after(landing["time_utc"]) == pytest.approx(landing["time_s"], abs=1e-3)
@@ -125,7 +126,10 @@ def test_the_cli_takes_the_days_file_with_wind(data_dir: Path, tmp_path: Path) -
     )
     assert res.exit_code == 0, res.output
     digest = sha256(data_dir / SOUNDING)
-    for doc in (json.loads((out / "tube.geojson").read_text())["properties"], json.loads((out / "metrics.json").read_text())):
+    for doc in (
+        json.loads((out / "tube.geojson").read_text())["properties"],
+        json.loads((out / "metrics.json").read_text()),
+    ):
         assert doc["provenance"]["wind"]["sha256"] == digest and doc["provenance"]["atmosphere"]["sha256"] == digest
         assert "deployment_utc" not in doc  # this spec gives no time
 
