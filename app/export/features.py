@@ -221,6 +221,11 @@ def describe(feature: dict[str, Any]) -> list[tuple[str, str]]:
         rows.append(("Crossing time", " / ".join("–" if t is None else fmt_time(t) for t in times)))
     elif number(props.get("time_s")) is not None:
         rows.append(("Time after deployment", fmt_time(float(props["time_s"]))))
+    # The UTC twins (app/engine/day.py) when the spec gave deployment.utc.
+    for key, label in (("time_nominal_utc", "Nominal crossing (UTC)"), ("time_utc", "Time (UTC)")):
+        if isinstance(props.get(key), str):
+            rows.append((label, str(props[key])))
+            break
     n = number(props.get("n_points"))
     if n is None:
         n = number(props.get("n"))

@@ -75,6 +75,10 @@ def test_a_simulate_result_has_its_track_and_landing_in_utc(data_dir: Path) -> N
     assert seconds_after(landing["time_utc"]) == pytest.approx(landing["time_s"], abs=1e-3)
     assert 0.0 <= times[-1] - landing["time_s"] < 1.0  # the last step ends just below the ground
     assert out.summary["landing"]["time_utc"] == landing["time_utc"]
+    # The KML/CZML descriptions say it too.
+    from app.export.features import describe
+
+    assert ("Time (UTC)", landing["time_utc"]) in describe(kinds["landing"])
 
 
 def test_monte_carlo_and_sensitivity_results_carry_the_day(data_dir: Path) -> None:
