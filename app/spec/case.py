@@ -624,12 +624,12 @@ def case_problems(case: Case) -> list[Problem]:
             Problem(("model", "hinge_damping_nms"), f"{c:g} N m s stops the swing in {swing_kgm2 / c:.3g} s: "
                     f"{CROSS_FIELD_RULES['model.hinge_damping_nms']}")
         )  # fmt: skip
-    problems += _profile_span(case)
     seen: set[str] = set()
     for i, p in enumerate(case.uncertainty):
         if p.name in seen:
             problems.append(Problem(("uncertainty", i, "name"), f"parameter {p.name!r} is listed twice"))
         seen.add(p.name)
+    problems += _profile_span(case)
     return problems
 
 
