@@ -5,6 +5,7 @@ import { API, apiKey, jobIdOf, reason, request } from "./api.js";
 import { showResult } from "./layers.js";
 import { isPhone, setPanelFolded } from "./controls.js";
 import { $, el, fmtDuration, fmtInt, fmtT, num } from "./util.js";
+import { provenanceLine } from "./profile.js";
 
 var POLL_ACTIVE_MS = 1500;   // while a job runs, so the progress bar moves
 var POLL_IDLE_MS = 10000;    // otherwise, to notice jobs submitted elsewhere (CLI, other tabs)
@@ -256,7 +257,8 @@ function summaryOf(job, fc, res) {
   var sims = num(job.simulations_used);
   if (sims !== null) parts.push(fmtInt(sims) + (sims === 1 ? " simulation" : " simulations"));
   if (job.timings && num(job.timings.run_s) !== null) parts.push("ran " + fmtDuration(job.timings.run_s));
-  return parts.join("; ") + (parts.length ? "." : "");
+  var day = provenanceLine(fc);  // where the wind and the air came from, and the deployment time
+  return parts.join("; ") + (parts.length ? "." : "") + (day ? " " + day + "." : "");
 }
 
 /** Tick elapsed times and ETAs between polls. */

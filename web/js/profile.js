@@ -177,3 +177,17 @@ export function setUpSounding() {
   });
   $("clear-sounding").onclick = function () { clearSounding(true); $("job-form").dispatchEvent(new Event("change")); };
 }
+
+/** "Wind: Erenhot 2020-12-16T12:00:00Z (file.html); atmosphere: ...; deployed ..." from a result's properties. */
+export function provenanceLine(fc) {
+  var p = (fc && fc.properties) || {}, prov = p.provenance;
+  if (!prov || typeof prov !== "object") return "";
+  function one(x) {
+    if (!x || typeof x !== "object") return "not stated";
+    if (!x.file) return x.source || "not stated";
+    var where = x.station || x.dataset || {};
+    return (where.name || where.id || where.title || x.format || "") + (x.time_utc ? " " + x.time_utc : "") + " (" + x.file + ")";
+  }
+  return "Wind: " + one(prov.wind) + "; atmosphere: " + one(prov.atmosphere) +
+    (typeof p.deployment_utc === "string" ? "; deployed " + p.deployment_utc : "");
+}
