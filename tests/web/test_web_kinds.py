@@ -51,13 +51,15 @@ def test_simulate_draws_the_track_with_ticks_and_the_landing_on_the_ground(
     landing = features(result, "landing")[0]
     track = features(result, "nominal")[0]
     assert pg.locator("path.tube-nominal").count() == 1
-    # The simulate track has altitudes but no times yet: one tick per 1,000 m passed.
-    heights = [p[2] for p in track["geometry"]["coordinates"]]
-    expected = [
-        h for h in range(int(max(heights) // 1000 * 1000), int(min(heights)), -1000) if min(heights) < h < max(heights)
-    ]
+    # The simulate track carries its times (times_s, one per vertex): a tick every 30 s .. 10 min of
+    # flight, about eight of them, labelled T+m:ss.
+    times = track["properties"]["times_s"]
+    assert len(times) == len(track["geometry"]["coordinates"])
+    span = times[-1] - times[0]
+    step = next((s for s in (30, 60, 120, 180, 300, 600) if span / s <= 8), 600)
+    expected = [t for t in range(step, int(times[-1]) + 1, step) if times[0] < t <= times[-1]]
     ticks = pg.eval_on_selector_all(".track-tick span", "ts => ts.map(t => t.textContent)")
-    assert ticks == [f"{h:,} m" for h in expected]
+    assert ticks == [f"T+{t // 60}:{t % 60:02d}" for t in expected]
     for layer in ("#toggle-montecarlo", "#toggle-hulls", "#toggle-ellipses"):
         assert pg.is_disabled(layer)
     screenshot(pg, f"kind-simulate-{pg.viewport_size['width']}.png")
