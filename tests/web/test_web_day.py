@@ -81,9 +81,7 @@ def test_a_sounding_is_drawn_before_submit_and_goes_into_the_job(
     landing = next(f["properties"] for f in result["features"] if f["properties"]["kind"] == "landing")
     assert landing["time_utc"].startswith("2020-12-16T17:") or landing["time_utc"].startswith("2020-12-16T18:")
     # The job opens on the map when it finishes; the result line says where its wind and air came from.
-    pg.wait_for_function(
-        "document.getElementById('result-summary').textContent.includes('Wind: ')", timeout=60_000
-    )
+    pg.wait_for_function("document.getElementById('result-summary').textContent.includes('Wind: ')", timeout=60_000)
     line = pg.inner_text("#result-summary")
     assert f"({SOUNDING.name})" in line and "deployed 2020-12-16T17:30:00.000Z" in line, line
     screenshot(pg, f"result-provenance-{pg.viewport_size['width']}.png")
