@@ -36,6 +36,7 @@ from app.spec import (
     migrate,
     resolve_altitudes,
 )
+from app.spec.state import tracked_case
 
 JobSettingsOfKind = Annotated[
     SimulateSettings | MonteCarloSettings | SensitivitySettings | TubeSettings, Field(discriminator="kind")
@@ -117,7 +118,8 @@ def resolve(kind: JobKind | str, spec: Spec, max_budget: int | None = None) -> R
     """
     kind = JobKind(kind)
     job = spec.settings()
-    case = spec.case()
+    # A tracked state's measurement uncertainty replaces the deployment's, once, here.
+    case = tracked_case(spec.case())
     problems: list[Problem] = []
     requested = job.budget
     if max_budget is not None and requested is not None and requested > max_budget:
@@ -205,7 +207,7 @@ def _settings(
     try:
         if kind is JobKind.montecarlo:
             n = DEFAULT_MONTECARLO_N if job.n is None else job.n
-            return MonteCarloSettings(n=n, design=job.design, **values)
+            return MonteCarloSettings(n=n, design=job.design, zones=job.zones, **values)
         n = DEFAULT_SOBOL_N if job.n is None else job.n
         return SensitivitySettings(n=n, second_order=job.second_order, **values)
     except ValidationError as exc:

@@ -78,7 +78,8 @@ def run_montecarlo(case: Case, settings: MonteCarloSettings, progress: Progress,
         chunk=max(256, min(math.ceil(n / 20), MAX_MC_CHUNK)),
     )
     summary = result.to_json(include_points=False)
-    return Outcome(result.to_geojson(case), summary, int(summary.get("n_simulations", result.n + 1)))
+    geojson = result.to_geojson(case, zones=settings.zones)
+    return Outcome(geojson, summary, int(summary.get("n_simulations", result.n + 1)))
 
 
 def run_sensitivity(case: Case, settings: SensitivitySettings, progress: Progress, budget: int | None) -> Outcome:

@@ -72,7 +72,7 @@ def montecarlo(
                 parameters=mc.parameters,
                 budget=job.budget,
             )
-        geojson = res.to_geojson(case)
+        geojson = res.to_geojson(case, zones=mc.zones)
     except CaseError as exc:
         raise refuse(console, exc) from None
     out.mkdir(parents=True, exist_ok=True)

@@ -161,6 +161,8 @@ class MonteCarloResult:
     clouds: tuple[AltitudeCloud, ...]
     seed: int | None
     design: str
+    nominal_time_s: NDArray[np.float64] | None = None
+    """(A,) crossing times of the nominal descent, s after deployment (None: not recorded)."""
 
     @property
     def n(self) -> int:
@@ -229,14 +231,40 @@ class MonteCarloResult:
             }
         )
 
-    def to_geojson(self, case: DescentModel) -> dict[str, Any]:
-        """RFC 7946 FeatureCollection in WGS84 [lon, lat]; see :func:`build_geojson`."""
+    def live_clouds(self) -> list[Any]:
+        """The clouds with their crossing times, for :func:`app.engine.live.outputs.live_outputs`."""
+        from app.engine.live.outputs import Cloud
+
+        nominal = self.nominal_time_s if self.nominal_time_s is not None else np.full(len(self.altitudes_m), np.nan)
+        ok = ~self.failed
+        return [
+            Cloud(h, self.east_m[ok, j], self.north_m[ok, j], self.time_s[ok, j], float(nominal[j]))
+            for j, h in enumerate(self.altitudes_m)
+        ]
+
+    def to_geojson(self, case: DescentModel, zones: Any = None) -> dict[str, Any]:
+        """RFC 7946 FeatureCollection in WGS84 [lon, lat]; see :func:`build_geojson`.
+
+        Beside it, per altitude, the highest-density regions (``kind: "probability"``) and the
+        crossing-time window on the cloud feature; with ``zones`` (``app.spec.zones.ZoneCollection``)
+        one ``kind: "zone"`` feature per zone with its landing probability (docs/live.md).
+        """
+        from app.engine.live.outputs import live_outputs
 
         def to_lonlat(east_m: FloatArray, north_m: FloatArray) -> tuple[FloatArray, FloatArray]:
             lon, lat = case.enu_to_lonlat(east_m, north_m)
             return np.asarray(lon, dtype=np.float64), np.asarray(lat, dtype=np.float64)
 
-        return build_geojson(self, to_lonlat)
+        fc = build_geojson(self, to_lonlat)
+        live = live_outputs(
+            self.live_clouds(), float(case.ground_altitude_m), to_lonlat, zones=zones,
+            deployment_utc=getattr(case.deployment, "utc", None),
+        )  # fmt: skip
+        for f in fc["features"]:
+            if f["properties"].get("kind") == "montecarlo_cloud":
+                f["properties"].update(live.window_properties(f["properties"]["altitude_m"]))
+        fc["features"].extend(live.features(to_lonlat))
+        return fc
 
 
 def _coords(to_lonlat: LonLat, ring_m: NDArray[np.float64]) -> list[list[float]]:
@@ -396,7 +424,7 @@ def run_montecarlo(
     east, north, time_s, failed = (np.concatenate(a) for a in (E, N, T, F))
     if failed[0] or not np.isfinite(east[0, -1]):
         raise SamplingError("case", "the nominal simulation (u = 0) failed or did not land")
-    nom_e, nom_n = east[0], north[0]
+    nom_e, nom_n, nom_t = east[0], north[0], time_s[0]
     east, north, time_s, failed = east[1:], north[1:], time_s[1:], failed[1:]
     # Failed rows may carry partial crossings; they are excluded, never treated as data.
     east = np.where(failed[:, None], np.nan, east)
@@ -435,4 +463,5 @@ def run_montecarlo(
         clouds=tuple(clouds),
         seed=seed if isinstance(seed, int) else None,
         design=design,
+        nominal_time_s=nom_t,
     )

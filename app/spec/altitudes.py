@@ -33,6 +33,13 @@ def altitude_window_m(model: Any, varied: Collection[str]) -> tuple[float, float
     for p in model.uncertainty:
         if p.name == "deployment_altitude_m" and p.name in varied:
             top -= float(p.half_width)
+    # A descent from a tracked state starts at its altitude (stand-in maps have no state).
+    state = getattr(model, "state", None)
+    if state is not None:
+        top = float(state.altitude_m)
+        for p in model.uncertainty:
+            if p.name == "state_up_m" and p.name in varied:
+                top -= float(p.half_width)
     return ground, top
 
 
@@ -48,7 +55,8 @@ def resolve_altitudes(
         None, no paper altitude in the window (``altitudes_m``). Located under ``where``.
     """
     ground, top = altitude_window_m(model, varied)
-    window = f"[{ground:g}, {top:g}) m (from the ground up to the lowest deployment altitude)"
+    start = "tracked state" if getattr(model, "state", None) is not None else "deployment"
+    window = f"[{ground:g}, {top:g}) m (from the ground up to the lowest {start} altitude)"
     if altitudes_m is None:
         picked = [h for h in PAPER_ALTITUDES_M if ground <= h < top]
         if not picked:

@@ -34,6 +34,7 @@ from app.spec.limits import (
 )
 from app.spec.migrate import SPEC_VERSION, migrate
 from app.spec.parameters import UNCERTAIN_PARAMETERS, UncertainName
+from app.spec.state import TrackedState, state_problems
 
 if TYPE_CHECKING:
     import numpy as np
@@ -347,6 +348,10 @@ class Case(SpecModel):
     )
     model: ModelSwitches = described("Physics switches.", default_factory=ModelSwitches)
     integrator: IntegratorSettings = described("Integrator settings.", default_factory=IntegratorSettings)
+    state: TrackedState | None = described(
+        "A tracked state during the descent: jobs predict the rest of the descent from it (docs/live.md).",
+        default=None,
+    )
     sources: dict[Annotated[str, Field(max_length=200)], Annotated[str, Field(max_length=2000)]] = described(
         "Where each value comes from, by dotted path (documentation only; the engine ignores it).",
         default_factory=dict,
@@ -414,16 +419,19 @@ class Case(SpecModel):
 
     # -- the descent-model protocol (app.engine.descent_model.DescentModel) ------------------------
     def simulate_batch(self, U: FloatArray | None, altitudes_m: Sequence[float]) -> BatchResult:
-        """Crossings of ``altitudes_m`` for every row of deviations ``U``: ``app.engine.simulate_batch``."""
+        """Crossings of ``altitudes_m`` for every row of deviations ``U``: ``app.engine.simulate_batch``,
+        from the tracked ``state`` when the case has one (``app.engine.live.state``)."""
+        from app.engine.live.state import start_state
         from app.engine.simulation import simulate_batch
 
-        return simulate_batch(self, U, altitudes_m)
+        return simulate_batch(self, U, altitudes_m, start=start_state(self, U))
 
     def nominal_track(self) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """East, north and altitude of the nominal descent (u = 0), metres."""
+        """East, north and altitude of the nominal descent (u = 0), metres (from the state if any)."""
+        from app.engine.live.state import start_state
         from app.engine.simulation import simulate
 
-        tr = simulate(self)
+        tr = simulate(self, start=start_state(self, None))
         return tr.east_m, tr.north_m, tr.altitude_m
 
     def enu_to_lonlat(self, east_m: FloatArray, north_m: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -469,6 +477,7 @@ def case_problems(case: Case) -> list[Problem]:
             Problem(("model", "hinge_damping_nms"), f"{c:g} N m s stops the swing in {swing_kgm2 / c:.3g} s: "
                     f"{CROSS_FIELD_RULES['model.hinge_damping_nms']}")
         )  # fmt: skip
+    problems += state_problems(case)
     seen: set[str] = set()
     for i, p in enumerate(case.uncertainty):
         if p.name in seen:
@@ -493,6 +502,8 @@ def _parameter_box(case: Case, i: int, p: UncertainParameter) -> list[Problem]:
     d = UNCERTAIN_PARAMETERS[p.name]
     where = ("uncertainty", i, "half_width")
     hw = p.half_width
+    if d.deviation == "offset":
+        return []  # a tracked state's half widths carry their own limits (state.half_widths)
     if d.deviation == "rotate":
         if hw > 180.0:
             return [Problem(where, f"{hw:g} deg: turning {d.perturbs} beyond +-180 deg repeats directions")]

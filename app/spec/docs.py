@@ -159,7 +159,12 @@ def rules_table() -> str:
 def parameters_table() -> str:
     """The markdown table of the uncertain parameters (the registry)."""
     lines = ["| name | unit | perturbs | how | what |", "|---|---|---|---|---|"]
-    how = {"add": "base + u", "percent": "base x (1 + u / 100)", "rotate": "angle + u (any angle)"}
+    how = {
+        "add": "base + u",
+        "percent": "base x (1 + u / 100)",
+        "rotate": "angle + u (any angle)",
+        "offset": "measured + u (spec.state only; half width from state.half_widths)",
+    }
     for name, d in UNCERTAIN_PARAMETERS.items():
         star = " (paper's six)" if name in PAPER_PARAMETERS else ""
         lines.append(f"| `{name}`{star} | {d.unit} | `{d.perturbs}` | {how[d.deviation]} | {_cell(d.description)} |")

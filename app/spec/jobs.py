@@ -19,7 +19,8 @@ from app.spec.base import ResolvedModel, SpecModel, described, raise_problems, r
 from app.spec.case import Case
 from app.spec.errors import Problem
 from app.spec.limits import LIMITS
-from app.spec.parameters import PARAMETER_NAMES
+from app.spec.parameters import PARAMETER_NAMES, STATE_PARAMETERS
+from app.spec.zones import ZoneCollection
 
 #: Seed of every job that names none.
 DEFAULT_SEED = 0
@@ -115,6 +116,11 @@ class JobSettings(SpecModel):
         "montecarlo: pseudo-random or scrambled Sobol' sample points.", default="random"
     )
     second_order: bool = described("sensitivity: also estimate S2 (2N (k + 1) + 1 runs).", default=False)
+    zones: ZoneCollection | None = described(
+        "tube, montecarlo: hazard zones (GeoJSON FeatureCollection of named Polygons): reachability, landing "
+        "probability with its 95 % interval, closest approach (docs/live.md).",
+        default=None,
+    )
 
     @model_validator(mode="after")
     def _no_repeats(self) -> Self:
@@ -139,7 +145,8 @@ class Spec(Case):
     def _job_names_case_parameters(self) -> Self:
         if self.job is None:
             return self
-        known = self.parameter_names
+        # With a tracked state its measurement parameters replace the deployment's (app.spec.state).
+        known = self.parameter_names + (tuple(STATE_PARAMETERS) if self.state is not None else ())
         raise_problems(
             "Spec",
             [
@@ -190,6 +197,7 @@ class MonteCarloSettings(_Sampling):
     kind: Literal["montecarlo"] = "montecarlo"
     n: Annotated[int, LIMITS["job.n@montecarlo"]] = described("Sampled runs (the nominal run is added).")
     design: MontecarloDesign = described("Sample design.")
+    zones: ZoneCollection | None = described("Hazard zones whose landing probability is reported.", default=None)
 
 
 class SensitivitySettings(_Sampling):

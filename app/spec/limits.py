@@ -114,6 +114,9 @@ _OFFSET = Limit(
     "1000 km from the frame origin is another landing area: put the origin (latitude, longitude) there",
 )
 _DEGREES = Limit(-360.0, 360.0, "deg", "one full turn either way is every direction")
+# One object per limit that several fields share: typing caches Annotated[float, limit] by equality.
+_LATITUDE = Limit(-89.0, 89.0, "deg", "the local east-north frame degenerates at the poles")
+_LONGITUDE = Limit(-180.0, 180.0, "deg", "WGS84 longitudes, east positive, one turn")
 _SEED = Limit(0, 2**32 - 1, "", "numpy and SALib take unsigned 32-bit seeds")
 
 #: Every limit of the spec, by dotted field path ("[]" stands for every item of a list).
@@ -192,10 +195,27 @@ LIMITS: dict[str, Limit] = {
         -90.0, 90.0, "deg", "angle below the horizontal: from straight up (-90) to straight down (90)"
     ),
     "deployment.heading_deg": _DEGREES,
-    "deployment.latitude_deg": Limit(-89.0, 89.0, "deg", "the local east-north frame degenerates at the poles"),
-    "deployment.longitude_deg": Limit(-180.0, 180.0, "deg", "WGS84 longitudes, east positive, one turn"),
+    "deployment.latitude_deg": _LATITUDE,
+    "deployment.longitude_deg": _LONGITUDE,
     "deployment.east_offset_m": _OFFSET,
     "deployment.north_offset_m": _OFFSET,
+    # -- tracked state (issue 14)
+    "state.time_s": Limit(0.0, 86_400.0, "s", "seconds after deployment; a descent under parachutes lasts minutes"),
+    "state.latitude_deg": _LATITUDE,
+    "state.longitude_deg": _LONGITUDE,
+    "state.altitude_m": ALTITUDE,
+    "state.velocity_enu_mps[]": Limit(
+        -1000.0, 1000.0, "m/s", "no parachute flies above Mach 3 (the deployment speed's limit), in any direction"
+    ),
+    "state.time_in_stage_s": Limit(
+        0.0, 86_400.0, "s", "seconds since the attached stage was triggered, at most the time since deployment"
+    ),
+    "state.half_widths.position_m": Limit(
+        0.0, 100_000.0, "m", "radar and beacon fixes are good to metres or hundreds of metres; 100 km is no fix"
+    ),
+    "state.half_widths.velocity_mps": Limit(
+        0.0, 200.0, "m/s", "a tracked velocity is good to a few m/s; 200 m/s is the whole descent speed range"
+    ),
     "ground_altitude_m": Limit(-500.0, 9000.0, "m", "from the Dead Sea shore (-430 m) to above Everest (8849 m)"),
     # -- environment
     "atmosphere.density_scale": Limit(
@@ -268,6 +288,13 @@ MIN_HINGE_DAMPING_TIME_S = 0.05
 #: (app.engine.integrate), so max_time_s / max_step_s beyond it can never be flown to the end.
 MAX_STEPS_PER_RUN = 2_000_000
 
+#: Most hazard zones of one job: a recovery area's villages, roads and lakes number tens to hundreds;
+#: each zone is tested against every ring and every Monte Carlo landing, so the count bounds the work.
+MAX_ZONES = 1000
+#: Most positions of one zone (all its rings): a village outline needs tens, a lake shore a few
+#: thousand; beyond that the zone should be simplified before it is sent.
+MAX_ZONE_VERTICES = 10_000
+
 #: Every rule that bounds one field by others, by the path it is reported at, with its reason.
 CROSS_FIELD_RULES: dict[str, str] = {
     "capsule.inertia_kgm2[]": (
@@ -297,6 +324,14 @@ CROSS_FIELD_RULES: dict[str, str] = {
     ),
     "job.parameters[]": "names from the case's uncertainty list, each once",
     "job.altitudes_m[]": "ground <= h < lowest deployment, each once",
+    "state.stage": "the name of one of the case's stages",
+    "state.altitude_m": "above the ground and not above the deployment altitude",
+    "state.time_s": "exactly one of time_s and utc; time_in_stage_s not longer than the time since deployment",
+    "job.zones.features[].geometry": (
+        "a valid polygon (shapely is_valid: no self-intersection, holes inside), rings closed with at least "
+        f"4 positions, at most {MAX_ZONE_VERTICES} positions per zone"
+    ),
+    "job.zones.features[].properties.name": "unique within the job",
 }
 
 

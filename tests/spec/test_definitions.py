@@ -65,7 +65,9 @@ def test_the_parameter_names_are_the_registry() -> None:
     schema = Spec.model_json_schema()
     assert schema["$defs"]["UncertainParameter"]["properties"]["name"]["enum"] == list(PARAMETER_NAMES)
     for d in UNCERTAIN_PARAMETERS.values():
-        assert d.deviation == "rotate" or d.limit in LIMITS
+        assert d.deviation == "rotate" or d.limit in LIMITS or d.deviation == "offset"
+        if d.deviation == "offset":  # a tracked state's measurement: bounded by its half-width limits
+            assert f"state.half_widths.{'position_m' if d.unit == 'm' else 'velocity_mps'}" in LIMITS
 
 
 def test_the_step_cap_rule_is_the_integrators() -> None:

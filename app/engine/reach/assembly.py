@@ -6,14 +6,18 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from app.engine.live.outputs import LiveOutputs, live_outputs
 from app.engine.reach.model import DescentModel, FloatArray, Progress, _nominal_track, _to_lonlat
 from app.engine.reach.settings import TubeSettings
 from app.engine.reach.subproblem import SubproblemResult
 from app.engine.tube import Ring, Tube, hull_area_m2, inside_share, ring_from_points
+
+if TYPE_CHECKING:
+    from app.engine.montecarlo import MonteCarloResult
 
 
 @dataclass(frozen=True)
@@ -100,6 +104,8 @@ class TubeResult:
     subproblem_summary: tuple[dict[str, Any], ...] = field(default=(), repr=False)
     wall_time_s: float | None = None
     workers: int | None = None
+    live: LiveOutputs | None = field(default=None, repr=False)
+    """Probability regions, crossing-time windows and hazard zones (app.engine.live), None without them."""
 
     def ring(self, altitude_m: float) -> Ring:
         """The ring at an altitude (a job altitude, or interpolated between them)."""
@@ -143,7 +149,11 @@ class TubeResult:
             "wall_time_s": self.wall_time_s,
             "workers": self.workers,
             "settings": s.to_dict(),
-            "altitudes": [m.to_dict() for m in self.altitude_metrics],
+            "altitudes": [
+                {**m.to_dict(), **(self.live.window_properties(m.altitude_m) if self.live else {})}
+                for m in self.altitude_metrics
+            ],
+            **(self.live.summary() if self.live else {}),
         }
 
     def _metric(self, altitude_m: float) -> AltitudeMetrics:
@@ -183,6 +193,8 @@ class TubeResult:
             coords.append(coords[0])
             nominal = ll(np.array([ring.origin_east_m]), np.array([ring.origin_north_m]))[0]
             props = {"kind": "ring", **m.to_dict(), "nominal_lonlat": nominal, "n_vertices": ring.angles_rad.size}
+            if self.live is not None:
+                props.update(self.live.window_properties(h))
             features.append(
                 {"type": "Feature", "geometry": {"type": "Polygon", "coordinates": [coords]}, "properties": props}
             )
@@ -210,25 +222,25 @@ class TubeResult:
             {
                 "type": "Feature",
                 "geometry": {"type": "Point", "coordinates": ll(e[-1:], n[-1:])[0]},
-                "properties": {"kind": "landing", "altitude_m": round(float(h_m[-1]), 2)},
+                "properties": {
+                    "kind": "landing",
+                    "altitude_m": round(float(h_m[-1]), 2),
+                    **(self.live.landing_window.properties(self.live.deployment_utc) if self.live else {}),
+                },
             }
         )
+        if self.live is not None:
+            features.extend(self.live.features(lambda e, n: _to_lonlat(case, e, n)))
         return {"type": "FeatureCollection", "features": features}
 
 
-def _montecarlo(
-    case: DescentModel, settings: TubeSettings, progress: Progress | None
-) -> tuple[list[FloatArray], list[FloatArray], int]:
-    """Monte Carlo crossings per job altitude (independent seed), and the simulations it used."""
+def _montecarlo(case: DescentModel, settings: TubeSettings, progress: Progress | None) -> MonteCarloResult | None:
+    """The Monte Carlo check at the job altitudes (independent seed); None when it is skipped."""
     if settings.mc_n <= 0:
-        empty = [np.zeros(0) for _ in settings.altitudes_m]
-        return empty, list(empty), 0
+        return None
     from app.engine.montecarlo import run_montecarlo
 
-    mc = run_montecarlo(case, settings.mc_n, list(settings.altitudes_m), settings.mc_seed, progress)
-    east = [np.asarray(mc.cloud(h).east_m) for h in settings.altitudes_m]
-    north = [np.asarray(mc.cloud(h).north_m) for h in settings.altitudes_m]
-    return east, north, mc.n + 1
+    return run_montecarlo(case, settings.mc_n, list(settings.altitudes_m), settings.mc_seed, progress)
 
 
 def assemble_tube(
@@ -284,7 +296,16 @@ def assemble_tube(
         if progress is not None:
             progress(0.05 + 0.9 * f, stage)
 
-    mc_e, mc_n, mc_sims = _montecarlo(case, settings, mc_progress)
+    mc = _montecarlo(case, settings, mc_progress)
+    if mc is None:
+        mc_e: list[FloatArray] = [np.zeros(0) for _ in alts]
+        mc_n: list[FloatArray] = [np.zeros(0) for _ in alts]
+        mc_sims = 0
+    else:
+        mc_e = [np.asarray(mc.cloud(h).east_m) for h in alts]
+        mc_n = [np.asarray(mc.cloud(h).north_m) for h in alts]
+        mc_sims = mc.n + 1
+    live = _live(case, settings, tube, mc)
     metrics: list[AltitudeMetrics] = []
     for ai, h in enumerate(alts):
         ring = tube.ring_at(h)
@@ -341,4 +362,23 @@ def assemble_tube(
         evaluations=sum(r.evaluations for r in results),
         n_failed=sum(r.n_failed for r in results),
         subproblem_summary=summary,
+        live=live,
+    )
+
+
+def _live(case: DescentModel, settings: TubeSettings, tube: Tube, mc: MonteCarloResult | None) -> LiveOutputs:
+    """Probability regions and time windows of the Monte Carlo check, and the hazard zones."""
+
+    def ring_at(h: float) -> tuple[FloatArray, FloatArray]:
+        r = tube.ring_at(h)
+        return r.east_m, r.north_m
+
+    return live_outputs(
+        [] if mc is None else mc.live_clouds(),
+        float(case.ground_altitude_m),
+        lambda e, n: _to_lonlat(case, e, n),
+        rings_m=[(r.altitude_m, r.east_m, r.north_m) for r in tube.rings],
+        ring_at=ring_at,
+        zones=settings.zones,
+        deployment_utc=getattr(case.deployment, "utc", None),
     )

@@ -34,6 +34,8 @@ from app.spec import (
     ResolvedModel,
     resolve_altitudes,
 )
+from app.spec.parameters import STATE_PARAMETERS
+from app.spec.zones import ZoneCollection
 
 __all__ = [
     "PAPER_ALTITUDES_M",
@@ -71,8 +73,9 @@ def _check_parameters(model: DescentModel, job: JobSettings) -> tuple[str, ...]:
         # A Sobol result (sobol.json) carries the screened parameter list the tube should optimise.
         raw, where = job.sensitivity.selected, ("sensitivity", "selected")
     if raw is None:
-        # The paper's six where the case has them; a case with none of them (a test map) varies all.
-        chosen = [n for n in PAPER_PARAMETERS if n in known] or known
+        # The paper's six where the case has them (and a tracked state's, which replace the
+        # deployment's); a case with none of them (a test map) varies all.
+        chosen = [n for n in (*PAPER_PARAMETERS, *STATE_PARAMETERS) if n in known] or known
         return tuple(n for n in known if n in chosen)
     problems = [
         Problem((*where, j), f"unknown parameter {name!r}; known: {', '.join(known)}")
@@ -259,6 +262,7 @@ class TubeSettings(ResolvedModel):
     requested_population: int | None = None
     requested_generations: int | None = None
     budget_note: str = ""
+    zones: ZoneCollection | None = None
 
     @property
     def n_subproblems(self) -> int:
@@ -350,6 +354,7 @@ class TubeSettings(ResolvedModel):
             requested_population=job.population,
             requested_generations=job.generations,
             budget_note=note,
+            zones=job.zones,
         )
 
     @staticmethod

@@ -1,0 +1,141 @@
+"""Hazard zones: reachability, altitudes passed over, landing probability with its Wilson interval, and
+closest approach, on geometry whose answer is known."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+import shapely
+from shapely.geometry import Point, Polygon, box
+
+from app.engine import MapParameter
+from app.engine.live.zones import lonlat_to_local, wilson_interval, zone_reports
+from app.engine.reach import LinearMap, TubeSettings, compute_tube
+from app.spec.zones import ZoneCollection
+
+
+def test_wilson_interval_known_values_and_coverage() -> None:
+    lo, hi = wilson_interval(0, 10)
+    assert lo == 0.0 and hi == pytest.approx(0.2775, abs=1e-4)
+    lo, hi = wilson_interval(5, 10)
+    assert (lo, hi) == (pytest.approx(0.2366, abs=1e-4), pytest.approx(0.7634, abs=1e-4))
+    assert all(math.isnan(v) for v in wilson_interval(0, 0))
+    # Coverage near the edge, where the normal interval fails: p = 2 %, n = 500.
+    rng = np.random.default_rng(0)
+    ks = rng.binomial(500, 0.02, size=4000)
+    inside = [lo <= 0.02 <= hi for lo, hi in (wilson_interval(int(k), 500) for k in ks)]
+    assert 0.93 <= float(np.mean(inside)) <= 0.975
+
+
+def test_zone_reports_on_circles_and_squares() -> None:
+    ground = Point(0.0, 0.0).buffer(1000.0, 64)  # vertices at 0, 90, 180, 270 degrees exactly
+    high = Point(0.0, 2000.0).buffer(500.0, 64)
+    zones = {
+        "inside": box(-100, -100, 100, 100),
+        "east": box(1500, -100, 1700, 100),  # 500 m east of the ground ring
+        "under the 5 km ring": box(-50, 1950, 50, 2050),  # 950 m north of the ground ring
+        "straddling": box(900, -50, 1100, 50),
+    }
+    # Landings on a 10 m grid over the ground disc: the count inside each zone is known.
+    g = np.arange(-995.0, 1000.0, 10.0)
+    ge, gn = (a.ravel() for a in np.meshgrid(g, g))
+    keep = np.hypot(ge, gn) < 1000.0
+    ge, gn = ge[keep], gn[keep]
+    reports = zone_reports(
+        list(zones),
+        list(zones.values()),
+        [5000.0, 1000.0],
+        [high, ground],
+        1000.0,
+        np.r_[ge, np.nan],
+        np.r_[gn, np.nan],
+    )
+    by = {r.name: r for r in reports}
+    assert by["inside"].reachable and by["inside"].closest_m is None
+    assert by["inside"].altitudes_m == (1000.0,)
+    assert by["inside"].n_samples == ge.size  # the NaN (a failed run) is not a sample
+    assert by["inside"].n_inside == 400  # 20 x 20 grid points in the 200 m square
+    lo, hi = by["inside"].probability_ci  # type: ignore[misc]
+    assert lo < by["inside"].probability == 400 / ge.size < hi  # type: ignore[operator]
+    assert by["east"].reachable is False and by["east"].closest_m == pytest.approx(500.0, abs=1e-6)
+    assert by["east"].probability == 0.0 and by["east"].probability_ci[0] == 0.0  # type: ignore[index]
+    assert by["east"].altitudes_m == ()
+    under = by["under the 5 km ring"]
+    assert under.reachable is False and under.altitudes_m == (5000.0,)
+    assert under.closest_m == pytest.approx(950.0, abs=1e-6)
+    assert by["straddling"].reachable and 0 < by["straddling"].n_inside < 200
+
+
+def test_zone_reports_without_a_ground_ring_or_monte_carlo() -> None:
+    ring = Point(0.0, 0.0).buffer(1000.0)
+    (r,) = zone_reports(["z"], [box(0, 0, 10, 10)], [5000.0], [ring], 1000.0, None, None)
+    assert r.reachable is None and r.closest_m is None and r.altitudes_m == (5000.0,)
+    assert r.probability is None and r.probability_ci is None and r.n_samples == 0
+
+
+def test_local_frame_inverse_is_exact() -> None:
+    m = linear_map()
+    e = np.array([0.0, 1234.5, -20_000.0])
+    n = np.array([0.0, -777.0, 15_000.0])
+    back = lonlat_to_local(m.enu_to_lonlat)(*m.enu_to_lonlat(e, n))
+    np.testing.assert_allclose(back, [e, n], atol=1e-6)
+
+
+SIX = (("a", 15.0), ("b", 5.0), ("c", 30.0), ("d", 500.0), ("e", 4.0), ("f", 300.0))
+MATRIX = ((40.0, 30.0, -10.0, 1.0, 50.0, 1.0), (80.0, -20.0, 15.0, 0.5, -30.0, 0.0))
+
+
+def linear_map() -> LinearMap:
+    return LinearMap(MATRIX, tuple(MapParameter(n, "u", hw) for n, hw in SIX))
+
+
+def zone_feature(m: LinearMap, name: str, poly: Polygon) -> dict[str, Any]:
+    xy = np.asarray(poly.exterior.coords)
+    lon, lat = m.enu_to_lonlat(xy[:, 0], xy[:, 1])
+    ring = np.column_stack([lon, lat]).tolist()
+    ring[-1] = ring[0]
+    return {"type": "Feature", "properties": {"name": name}, "geometry": {"type": "Polygon", "coordinates": [ring]}}
+
+
+def test_a_tube_reports_zones_whose_answer_the_exact_image_gives() -> None:
+    m = linear_map()
+    exact = shapely.Polygon(m.zonotope_m(0.0))  # the true reachable landing set
+    nominal = Point(m.drift_m)
+    far = box(exact.bounds[2] + 2000.0, 0.0, exact.bounds[2] + 2500.0, 500.0)
+    zones = ZoneCollection.model_validate(
+        {
+            "type": "FeatureCollection",
+            "features": [zone_feature(m, "nominal", nominal.buffer(300.0)), zone_feature(m, "far", far)],
+        }
+    )
+    s = TubeSettings.from_job(
+        m,
+        {
+            "altitudes_m": [5000, 0],
+            "parameters": list("abcdef"),
+            "population": 30,
+            "generations": 20,
+            "n": 2000,
+            "seed": 4,
+        },
+    )
+    s = s.model_copy(update={"zones": zones})
+    fc = compute_tube(m, s, workers=1).to_geojson(m)
+    zf = {f["properties"]["name"]: f["properties"] for f in fc["features"] if f["properties"]["kind"] == "zone"}
+    assert zf["nominal"]["reachable"] is True and zf["nominal"]["closest_m"] is None
+    assert 0.0 in zf["nominal"]["altitudes_m"] and zf["far"]["altitudes_m"] == []
+    assert 0.0 < zf["nominal"]["probability"] < 1.0 and zf["nominal"]["n_samples"] == 2000
+    lo, hi = zf["nominal"]["probability_ci"]
+    assert lo < zf["nominal"]["probability"] < hi
+    assert zf["far"]["reachable"] is False and zf["far"]["probability"] == 0.0
+    # The ring lies inside the exact image and covers 98 % of it: its distance to the zone is the
+    # exact distance, give or take the ring's shortfall at the zonotope's corner.
+    true_distance = exact.distance(far)
+    assert true_distance <= zf["far"]["closest_m"] <= true_distance * 1.05 + 1.0
+    rings = [f for f in fc["features"] if f["properties"]["kind"] == "ring"]
+    assert all("time_earliest_s" in r["properties"] for r in rings)
+    levels = sorted({f["properties"]["level"] for f in fc["features"] if f["properties"]["kind"] == "probability"})
+    assert levels == [0.5, 0.95, 0.997]
