@@ -187,8 +187,8 @@ def _superlevel_set(x: FloatArray, y: FloatArray, z: FloatArray, level: float) -
     polys: list[Any] = []
     if top > level:
         # OuterOffset: (points, offsets) per outer boundary, its holes after it.
-        points, offsets = gen.filled(level, top + abs(top) + 1.0)[:2]
-        for pts, offs in zip(points, offsets, strict=True):
+        filled: Any = gen.filled(level, top + abs(top) + 1.0)
+        for pts, offs in zip(filled[0], filled[1], strict=True):
             rings = [pts[offs[i] : offs[i + 1]] for i in range(len(offs) - 1)]
             rings = [r for r in rings if len(r) >= 4]
             if rings:
