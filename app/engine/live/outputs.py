@@ -206,7 +206,13 @@ def live_outputs(
             pass_alts,
             pass_polys,
         )
-        geometries = [f.geometry.model_dump(mode="json") for f in zones.features]
+        from shapely.geometry.polygon import orient
+
+        # As given, but wound as RFC 7946 wants (exterior counter-clockwise, holes clockwise).
+        geometries = [
+            geometry_to_geojson(orient(f.geometry.polygon(), sign=1.0), lambda x, y: (x, y)) or {}
+            for f in zones.features
+        ]
     return LiveOutputs(
         regions=tuple(regions),
         windows=windows,
