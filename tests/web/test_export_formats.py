@@ -132,7 +132,7 @@ def test_czml_of_a_tube_over_the_api(live_server: LiveServer, seeded: SeededJobs
     packets = json.loads(response.text)
     assert packets[0]["id"] == "document" and packets[0]["version"] == "1.0"
     rings = [f for f in seeded.result["features"] if f["properties"]["kind"] == "ring"]
-    polys = [p for p in packets if "polygon" in p]
+    polys = [p for p in packets if "polygon" in p and p["id"].startswith("ring-")]
     assert len(polys) == len(rings)
     alts = sorted(f["properties"]["altitude_m"] for f in rings)
     for packet in polys:
@@ -145,9 +145,10 @@ def test_czml_of_a_tube_over_the_api(live_server: LiveServer, seeded: SeededJobs
     assert track["polyline"]["positions"]["cartographicDegrees"][2::3] == pytest.approx(
         nominal["properties"]["altitudes_m"], abs=0.06
     )
-    # Today's results carry no crossing times: no availability, no clock, said in the document.
-    assert all("availability" not in p for p in polys)
-    assert "clock" not in packets[0]
+    # Rings carry their crossing-time windows when the tube had a Monte Carlo check (issue 14).
+    timed = [f for f in rings if f["properties"].get("time_earliest_s") is not None]
+    assert sum("availability" in p for p in polys) == len(timed)
+    assert ("clock" in packets[0]) == bool(timed)
 
 
 def test_czml_is_time_tagged_when_the_result_has_times(live_server: LiveServer, seeded: SeededJobs) -> None:
