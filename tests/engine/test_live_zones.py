@@ -23,6 +23,7 @@ def test_wilson_interval_known_values_and_coverage() -> None:
     lo, hi = wilson_interval(5, 10)
     assert (lo, hi) == (pytest.approx(0.2366, abs=1e-4), pytest.approx(0.7634, abs=1e-4))
     assert all(math.isnan(v) for v in wilson_interval(0, 0))
+    assert wilson_interval(0, 300)[0] == 0.0 and wilson_interval(300, 300)[1] == 1.0  # exact, not rounded
     # Coverage near the edge, where the normal interval fails: p = 2 %, n = 500.
     rng = np.random.default_rng(0)
     ks = rng.binomial(500, 0.02, size=4000)
