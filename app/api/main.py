@@ -20,7 +20,7 @@ from fastapi.middleware.cors import CORSMiddleware
 from app.api import errors, openapi
 from app.api.events import JobWatcher
 from app.api.keys import KeyRing
-from app.api.routes import cases, events, health, jobs, ogc, winds
+from app.api.routes import cases, events, health, jobs, ogc, tracks, winds
 from app.api.status_cache import StatusCache, StatusCacheMiddleware
 from app.config import Settings, ensure_api_keys, get_settings
 from app.jobs import JobService, Sweeper, make_celery
@@ -135,6 +135,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(cases.router, prefix=API_PREFIX)
     app.include_router(health.router, prefix=API_PREFIX)
     app.include_router(winds.router, prefix=API_PREFIX)
+    app.include_router(tracks.router, prefix=API_PREFIX)
     app.include_router(ogc.router)
     # /health at the root too, for load balancers and container health checks.
     app.add_api_route("/health", health.health, include_in_schema=False)
