@@ -84,3 +84,32 @@ def test_a_tracked_tube_with_zones_and_a_montecarlo_with_zones(
     mc_zones = {f["properties"]["name"]: f["properties"] for f in mc["features"] if f["properties"]["kind"] == "zone"}
     assert mc_zones["landing area"]["n_samples"] == 300 and mc_zones["landing area"]["reachable"] is None
     assert any(f["properties"]["kind"] == "probability" for f in mc["features"])
+
+
+def test_a_track_follows_the_descent_and_a_newer_state_supersedes(
+    make_stack: Any, redis_url: str, ce5: dict[str, Any]
+) -> None:
+    stack: Stack = make_stack(None, redis_url)
+    stack.start_worker(concurrency=1, label="a")
+    stack.start_api()
+    spec = {**ce5, "job": {"population": 10, "generations": 2, "n": 200, "seed": 4}}
+    with stack.client() as client:
+        res = client.post("/api/v1/tracks", json={"spec": spec})
+        assert res.status_code == 201, res.text
+        track = res.json()["id"]
+        jobs = []
+        for altitude in (6000.0, 4000.0):
+            state = nominal_state(ce5, altitude)
+            res = client.post(f"/api/v1/tracks/{track}/states", json={"state": state})
+            assert res.status_code == 202, res.text
+            jobs.append(res.json()["job"])
+        first = wait_job(client, jobs[0], timeout_s=120)
+        assert first.job["status"] == "cancelled", first.job  # superseded by the newer state
+        done = wait_job(client, jobs[1], timeout_s=240)
+        assert done.job["status"] == "succeeded", (done.job, stack.logs())
+        doc = client.get(f"/api/v1/tracks/{track}").json()
+        assert [j["status"] for j in doc["jobs"]] == ["cancelled", "succeeded"]
+        assert doc["latest_tube"]["id"] == jobs[1]
+        fc = client.get(doc["latest_tube"]["result"]).json()
+        rings = [f["properties"]["altitude_m"] for f in fc["features"] if f["properties"]["kind"] == "ring"]
+        assert max(rings) < 4000.0  # rings only below the newest state
