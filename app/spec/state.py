@@ -143,6 +143,11 @@ def state_problems(case: Case) -> list[Problem]:
             Problem(("state", "altitude_m"), f"{st.altitude_m:g} m is above the deployment altitude ({top:g} m): "
                     "a tracked state comes after the deployment")
         )  # fmt: skip
+    if st.time_s is not None and st.time_s >= case.integrator.max_time_s:
+        problems.append(
+            Problem(("state", "time_s"), f"{st.time_s:g} s is not before integrator.max_time_s "
+                    f"({case.integrator.max_time_s:g} s), where every descent stops")
+        )  # fmt: skip
     deployment_utc = getattr(case.deployment, "utc", None)  # deployment.utc arrives with issue 13
     if st.utc is not None:
         if deployment_utc is None:

@@ -26,6 +26,10 @@ from worker.runners import run_local
 # Fields a tube's job object sets (the others are set in a Monte Carlo job, which samples the box).
 TUBE_FIELDS = ("job.population", "job.generations", "job.n_angles", "job.mc_seed", "job.budget")
 TUBE_JOB = {"altitudes_m": [3000], "population": 10, "generations": 1, "n": 0}
+# A tracked state (issue 14) for the state.* fields: CE-5 under its main canopy at 5 km.
+STATE = {"time_s": 150.0, "latitude_deg": 42.08, "longitude_deg": 111.55, "altitude_m": 5000.0,
+         "velocity_enu_mps": [8.0, 3.0, -9.5], "stage": "main", "time_in_stage_s": 130.0,
+         "half_widths": {"position_m": 50.0, "velocity_mps": 1.0}}  # fmt: skip
 FIELDS = sorted(k for k in LIMITS if "@" not in k)
 
 
@@ -105,7 +109,10 @@ def _edge(lim: Limit, where: str, integer: bool) -> float | int:
 def _fly(resolved: ResolvedJob) -> None:
     """The nominal and every axis extreme of the sampled box through the engine (a short flight)."""
     case = resolved.case
-    short = case.model_copy(update={"integrator": case.integrator.model_copy(update={"max_time_s": 2.0})})
+    # Two seconds of flight from the start: deployment, or a tracked state's time.
+    start_s = case.state.time_s or 0.0 if case.state is not None else 0.0
+    end_s = start_s + 2.0
+    short = case.model_copy(update={"integrator": case.integrator.model_copy(update={"max_time_s": end_s})})
     varied = getattr(resolved.settings, "parameters", ())
     rows = [np.zeros(len(case.uncertainty))]
     for i, p in enumerate(case.uncertainty):
@@ -132,6 +139,8 @@ def test_specs_at_every_limit_are_refused_by_name_or_run(
     spec["job"] = dict(TUBE_JOB) if kind == "tube" else {"n": 2}
     if path == "job.altitudes_m[]":
         spec["job"]["altitudes_m"] = [3000]
+    if path.startswith("state."):
+        spec["state"] = copy.deepcopy(STATE)
     loc = _set(spec, path, value)
     res = client.post("/api/v1/jobs", json={"kind": kind, "spec": spec}, headers=AUTH)
     assert res.status_code in (202, 422), (path, value, res.status_code, res.text)
