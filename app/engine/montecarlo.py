@@ -97,6 +97,10 @@ class AltitudeCloud:
         Successful runs that never crossed this altitude.
     stats : CloudStats
         Hulls, ellipses, mean, covariance, CEP.
+    nominal_time_s : float
+        Seconds after deployment at which the nominal descent crosses (NaN if unknown).
+    time_earliest_s, time_latest_s : float
+        First and last crossing of the cloud's runs, seconds after deployment (NaN without points).
     """
 
     altitude_m: float
@@ -106,6 +110,9 @@ class AltitudeCloud:
     nominal_north_m: float
     n_not_crossed: int
     stats: CloudStats
+    nominal_time_s: float = math.nan
+    time_earliest_s: float = math.nan
+    time_latest_s: float = math.nan
 
     @property
     def points_m(self) -> NDArray[np.float64]:
@@ -161,8 +168,6 @@ class MonteCarloResult:
     clouds: tuple[AltitudeCloud, ...]
     seed: int | None
     design: str
-    nominal_time_s: NDArray[np.float64] | None = None
-    """(A,) crossing times of the nominal descent, s after deployment (None: not recorded)."""
 
     @property
     def n(self) -> int:
@@ -208,6 +213,7 @@ class MonteCarloResult:
                 "nominal_east_m": c.nominal_east_m,
                 "nominal_north_m": c.nominal_north_m,
                 "n_not_crossed": c.n_not_crossed,
+                **_times(c),
                 **c.stats.to_json(),
             }
             if include_points:
@@ -235,11 +241,10 @@ class MonteCarloResult:
         """The clouds with their crossing times, for :func:`app.engine.live.outputs.live_outputs`."""
         from app.engine.live.outputs import Cloud
 
-        nominal = self.nominal_time_s if self.nominal_time_s is not None else np.full(len(self.altitudes_m), np.nan)
         ok = ~self.failed
         return [
-            Cloud(h, self.east_m[ok, j], self.north_m[ok, j], self.time_s[ok, j], float(nominal[j]))
-            for j, h in enumerate(self.altitudes_m)
+            Cloud(h, self.east_m[ok, j], self.north_m[ok, j], self.time_s[ok, j], c.nominal_time_s)
+            for j, (h, c) in enumerate(zip(self.altitudes_m, self.clouds, strict=True))
         ]
 
     def to_geojson(self, case: DescentModel, zones: Any = None) -> dict[str, Any]:
@@ -255,16 +260,21 @@ class MonteCarloResult:
             lon, lat = case.enu_to_lonlat(east_m, north_m)
             return np.asarray(lon, dtype=np.float64), np.asarray(lat, dtype=np.float64)
 
+        from app.engine.day import with_day
+
         fc = build_geojson(self, to_lonlat)
-        live = live_outputs(
-            self.live_clouds(), float(case.ground_altitude_m), to_lonlat, zones=zones,
-            deployment_utc=getattr(case.deployment, "utc", None),
-        )  # fmt: skip
+        # UTC twins of every crossing time are added by with_day (app.engine.day).
+        live = live_outputs(self.live_clouds(), float(case.ground_altitude_m), to_lonlat, zones=zones)
         for f in fc["features"]:
             if f["properties"].get("kind") == "montecarlo_cloud":
                 f["properties"].update(live.window_properties(f["properties"]["altitude_m"]))
         fc["features"].extend(live.features(to_lonlat))
-        return fc
+        return with_day(case, fc)
+
+
+def _times(c: AltitudeCloud) -> dict[str, float]:
+    """The crossing times of a cloud (seconds after deployment; NaN, later null, when unknown)."""
+    return {"time_earliest_s": c.time_earliest_s, "time_latest_s": c.time_latest_s}
 
 
 def _coords(to_lonlat: LonLat, ring_m: NDArray[np.float64]) -> list[list[float]]:
@@ -318,6 +328,7 @@ def build_geojson(result: MonteCarloResult, to_lonlat: LonLat) -> dict[str, Any]
                     "n_points": s.n_points,
                     "n_failed": result.n_failed,
                     "n_not_crossed": c.n_not_crossed,
+                    **_times(c),
                 },
             )
         )
@@ -326,7 +337,13 @@ def build_geojson(result: MonteCarloResult, to_lonlat: LonLat) -> dict[str, Any]
             features.append(
                 _feature(
                     {"type": "Point", "coordinates": _coords(to_lonlat, nominal)[0]},
-                    {**base, "kind": "nominal", "east_m": c.nominal_east_m, "north_m": c.nominal_north_m},
+                    {
+                        **base,
+                        "kind": "nominal",
+                        "east_m": c.nominal_east_m,
+                        "north_m": c.nominal_north_m,
+                        "time_s": c.nominal_time_s,
+                    },
                 )
             )
         if s.n_points >= 2:
@@ -445,6 +462,9 @@ def run_montecarlo(
                 nominal_north_m=float(nom_n[j]),
                 n_not_crossed=int(np.count_nonzero(~ok & ~failed)),
                 stats=cloud_stats(pts, nominal if np.all(np.isfinite(nominal)) else None),
+                nominal_time_s=float(nom_t[j]),
+                time_earliest_s=float(np.min(time_s[ok, j])) if ok.any() else math.nan,
+                time_latest_s=float(np.max(time_s[ok, j])) if ok.any() else math.nan,
             )
         )
     if progress is not None:
@@ -463,5 +483,4 @@ def run_montecarlo(
         clouds=tuple(clouds),
         seed=seed if isinstance(seed, int) else None,
         design=design,
-        nominal_time_s=nom_t,
     )

@@ -16,6 +16,7 @@ from app.spec.case import (
     Deployment,
     IntegratorSettings,
     ModelSwitches,
+    ProfileAtmosphere,
     Stage,
     StandardAtmosphere,
     TimeTrigger,
@@ -41,6 +42,8 @@ from app.spec.jobs import (
     SimulateSettings,
     SobolSelection,
     Spec,
+    Webhook,
+    WebhookEvent,
     example_jobs,
 )
 from app.spec.limits import CROSS_FIELD_RULES, LIMITS, Limit
@@ -76,6 +79,7 @@ __all__ = [
     "ModelSwitches",
     "MonteCarloSettings",
     "Problem",
+    "ProfileAtmosphere",
     "ResolvedModel",
     "SensitivitySettings",
     "SimulateSettings",
@@ -89,6 +93,8 @@ __all__ = [
     "UncertainDef",
     "UncertainName",
     "UncertainParameter",
+    "Webhook",
+    "WebhookEvent",
     "Wind",
     "altitude_window_m",
     "box_problems",

@@ -148,7 +148,7 @@ def state_problems(case: Case) -> list[Problem]:
             Problem(("state", "time_s"), f"{st.time_s:g} s is not before integrator.max_time_s "
                     f"({case.integrator.max_time_s:g} s), where every descent stops")
         )  # fmt: skip
-    deployment_utc = getattr(case.deployment, "utc", None)  # deployment.utc arrives with issue 13
+    deployment_utc = case.deployment.utc
     if st.utc is not None:
         if deployment_utc is None:
             problems.append(Problem(("state", "utc"), "needs deployment.utc; or give state.time_s"))

@@ -1,10 +1,12 @@
 /* The job list (status, progress, cost, elapsed time, ETA, Cancel), polling, and opening a job. */
 
+import { stopFollowing } from "./track.js";
 import { state, say } from "./state.js";
 import { API, apiKey, jobIdOf, reason, request } from "./api.js";
 import { showResult } from "./layers.js";
 import { isPhone, setPanelFolded } from "./controls.js";
 import { $, el, fmtDuration, fmtInt, fmtT, num } from "./util.js";
+import { provenanceLine } from "./profile.js";
 
 var POLL_ACTIVE_MS = 1500;   // while a job runs, so the progress bar moves
 var POLL_IDLE_MS = 10000;    // otherwise, to notice jobs submitted elsewhere (CLI, other tabs)
@@ -188,6 +190,7 @@ export function waitFor(id) {
 
 /** Open a job on the map, or say plainly why it cannot be shown (yet). */
 export async function openJob(id, known) {
+  stopFollowing();  // a job opened by hand ends following a track
   id = String(id).trim();
   if (!id) { say("Enter a job id to open.", "error"); return; }
   var job = known;
@@ -256,7 +259,8 @@ function summaryOf(job, fc, res) {
   var sims = num(job.simulations_used);
   if (sims !== null) parts.push(fmtInt(sims) + (sims === 1 ? " simulation" : " simulations"));
   if (job.timings && num(job.timings.run_s) !== null) parts.push("ran " + fmtDuration(job.timings.run_s));
-  return parts.join("; ") + (parts.length ? "." : "");
+  var day = provenanceLine(fc);  // where the wind and the air came from, and the deployment time
+  return parts.join("; ") + (parts.length ? "." : "") + (day ? " " + day + "." : "");
 }
 
 /** Tick elapsed times and ETAs between polls. */

@@ -8,7 +8,8 @@
  *   GET  /api/v1/jobs[/{id}]         job list / one job (status, progress 0..1, stage, eta_s)
  *   DELETE /api/v1/jobs/{id}         cancel
  *   GET  /api/v1/jobs/{id}/result    GeoJSON FeatureCollection ([lon, lat]); ?format=kml|czml
- * Modules: form (the job form and its problems), jobs (list, polling, opening), layers (drawing a
+ *   POST /api/v1/winds/import        the day's sounding or forecast file -> wind + atmosphere + provenance
+ * Modules: form (the job form and its problems), profile (the day's sounding and its chart), jobs (list, polling, opening), layers (drawing a
  * result), slider, sensitivity (charts), controls (cursor, copy, measure, north, scales, legend),
  * basemap (tiles or the offline world), palette (shared with the Python exports).
  */
@@ -20,9 +21,12 @@ import {
   addClickToCopy, addCursorReadout, addMeasureTool, addNorthArrow, addScaleBars, setPanelFolded,
 } from "./controls.js";
 import { loadCase, scheduleEstimate, setKindLabel, submitForm } from "./form.js";
+import { setUpDayInputs } from "./dayinputs.js";
+import { followTrack } from "./track.js";
 import { openJob, poll, renderJobs, startClock, waitFor } from "./jobs.js";
 import { interpolateRing, ringArea, distanceBearing } from "./geo.js";
 import { showResult } from "./layers.js";
+import { setUpSounding } from "./profile.js";
 import { $ } from "./util.js";
 
 function setUpMap() {
@@ -91,6 +95,7 @@ async function start() {
   else say("Could not read the map settings (" + reason(cfg) + "); showing no basemap.", "error");
   setUpMap();
   setUpPanelFold();
+  setUpDayInputs();
 
   try { $("api-key").value = sessionStorage.getItem("tubes-api-key") || ""; } catch (_) { /* private mode */ }
   var contrast = false;
@@ -107,15 +112,18 @@ async function start() {
   $("job-form").addEventListener("input", scheduleEstimate);
   $("job-form").addEventListener("change", scheduleEstimate);
   $("job-kind").addEventListener("change", setKindLabel);
+  setUpSounding();
   setKindLabel();
   $("open-form").onsubmit = function (e) { e.preventDefault(); openJob($("open-id").value); };
+  $("follow-button").onclick = function () { followTrack($("open-id").value); };
   $("refresh-jobs").onclick = function () { poll(); };
   ["download-geojson", "download-kml", "download-czml", "open-maphtml"].forEach(function (id) { $(id).onclick = download; });
   startClock();
 
-  var hash = /^#job=(.+)$/.exec(location.hash);
+  var hash = /^#job=(.+)$/.exec(location.hash), trackHash = /^#track=(.+)$/.exec(location.hash);
   await Promise.all([loadCase(), poll()]);
   if (hash) openJob(decodeURIComponent(hash[1]));
+  else if (trackHash) followTrack(decodeURIComponent(trackHash[1]));
   document.body.setAttribute("data-ready", "1");  // lets tests (and people) know start-up is done
 }
 

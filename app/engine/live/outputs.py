@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from datetime import datetime
 from typing import Any
 
 import numpy as np
@@ -18,7 +17,7 @@ from numpy.typing import NDArray
 
 from app.engine.footprint import json_safe
 from app.engine.live.hdr import HDR_LEVELS, ProbabilityRegion, highest_density_regions
-from app.engine.live.windows import TimeWindow, as_utc, time_window
+from app.engine.live.windows import TimeWindow, time_window
 from app.engine.live.zones import PASS_STEP_M, ZoneReport, zone_polygons_m, zone_reports
 
 FloatArray = NDArray[np.float64]
@@ -87,9 +86,7 @@ class LiveOutputs:
         The ground altitude (its window is the landing window).
     zones : tuple of ZoneReport
     zone_geometries : tuple of dict
-        The zones' GeoJSON geometries, as given.
-    deployment_utc : datetime or None
-        Deployment time, when the case gives one.
+        The zones' GeoJSON geometries, as given (wound as RFC 7946 wants).
     """
 
     regions: tuple[ProbabilityRegion, ...] = ()
@@ -97,7 +94,6 @@ class LiveOutputs:
     landing_altitude_m: float = math.nan
     zones: tuple[ZoneReport, ...] = ()
     zone_geometries: tuple[dict[str, Any], ...] = ()
-    deployment_utc: datetime | None = None
 
     def window(self, altitude_m: float) -> TimeWindow:
         """The crossing-time window at an altitude (within 0.5 m); an empty window if none."""
@@ -108,7 +104,7 @@ class LiveOutputs:
 
     def window_properties(self, altitude_m: float) -> dict[str, Any]:
         """``time_earliest_s`` ... of an altitude, for a ring's or a cloud's properties."""
-        return self.window(altitude_m).properties(self.deployment_utc)
+        return self.window(altitude_m).properties()
 
     @property
     def landing_window(self) -> TimeWindow:
@@ -119,10 +115,8 @@ class LiveOutputs:
         """JSON-ready summary for metrics / the job summary: windows, regions' areas, zones."""
         return json_safe(
             {
-                "landing_window": self.landing_window.properties(self.deployment_utc),
-                "time_windows": [
-                    {"altitude_m": h, **w.properties(self.deployment_utc)} for h, w in self.windows.items()
-                ],
+                "landing_window": self.landing_window.properties(),
+                "time_windows": [{"altitude_m": h, **w.properties()} for h, w in self.windows.items()],
                 "probability_regions": [
                     {k: v for k, v in r.properties().items() if k != "method"} for r in self.regions
                 ],
@@ -159,7 +153,6 @@ def live_outputs(
     rings_m: Sequence[tuple[float, FloatArray, FloatArray]] = (),
     ring_at: Callable[[float], tuple[FloatArray, FloatArray]] | None = None,
     zones: Any = None,
-    deployment_utc: Any = None,
     levels: Sequence[float] = HDR_LEVELS,
 ) -> LiveOutputs:
     """Regions and windows of every cloud; zones against the rings and the landing cloud.
@@ -172,7 +165,6 @@ def live_outputs(
     rings_m : (altitude, east, north) of each ring, metres.
     ring_at : the tube interpolated at any altitude between its rings ((east, north) vertices).
     zones : ``app.spec.zones.ZoneCollection`` or None.
-    deployment_utc : the deployment time (datetime or ISO text with a zone) or None.
     levels : probability levels of the regions.
     """
     regions: list[ProbabilityRegion] = []
@@ -219,5 +211,4 @@ def live_outputs(
         landing_altitude_m=float(ground_altitude_m),
         zones=tuple(reports),
         zone_geometries=tuple(geometries),
-        deployment_utc=as_utc(deployment_utc),
     )

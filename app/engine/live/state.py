@@ -87,6 +87,6 @@ def start_state(case: Case, U: npt.ArrayLike | None) -> StartState | None:
     qc, qp = equilibrium_attitudes(case, velocities, positions[:, 2])
     zeros = np.zeros(3)
     y = state_vector(positions, velocities, qc, zeros, qp, zeros, case.capsule.cg_from_hinge_m)
-    time_s = st.time_after_deployment_s(getattr(case.deployment, "utc", None))
+    time_s = st.time_after_deployment_s(case.deployment.utc)
     stage = [s.name for s in case.stages].index(st.stage)
     return StartState(state=y, time_s=time_s, stage=stage, stage_time_s=time_s - st.time_in_stage_s)

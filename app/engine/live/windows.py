@@ -8,14 +8,13 @@ on the ring's boundary, not for their time, and the subproblem results carry pos
 window is what the dispersion makes likely, not a bound over the whole box.
 
 Times are seconds after deployment (the start of the recovery sequence, t = 0 of the case); with a
-deployment UTC they are also given in UTC.
+deployment UTC the result builders add their UTC twins (``app.engine.day.with_day``).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from datetime import UTC, datetime, timedelta
 from typing import Any
 
 import numpy as np
@@ -23,7 +22,7 @@ from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["TimeWindow", "as_utc", "time_window"]
+__all__ = ["TimeWindow", "time_window"]
 
 
 @dataclass(frozen=True)
@@ -46,9 +45,9 @@ class TimeWindow:
     n_samples: int
     source: str
 
-    def properties(self, deployment_utc: datetime | None = None) -> dict[str, Any]:
+    def properties(self) -> dict[str, Any]:
         """``time_earliest_s``, ``time_nominal_s``, ``time_latest_s`` (null when unknown), the
-        sample count and source, and the UTC times when the deployment time is known."""
+        sample count and the source."""
 
         def num(v: float) -> float | None:
             return round(v, 2) if math.isfinite(v) else None
@@ -60,10 +59,6 @@ class TimeWindow:
             "time_n_samples": self.n_samples,
             "time_source": self.source,
         }
-        if deployment_utc is not None:
-            for key in ("earliest", "nominal", "latest"):
-                v = getattr(self, f"{key}_s")
-                out[f"time_{key}_utc"] = utc_text(deployment_utc, v)
         return out
 
 
@@ -74,24 +69,3 @@ def time_window(times_s: FloatArray, nominal_s: float = math.nan, source: str = 
     if t.size == 0:
         return TimeWindow(math.nan, float(nominal_s), math.nan, 0, "none")
     return TimeWindow(float(t.min()), float(nominal_s), float(t.max()), int(t.size), source)
-
-
-def as_utc(value: Any) -> datetime | None:
-    """A deployment time as an aware UTC datetime: a datetime or ISO 8601 text with a zone; None if absent."""
-    if value is None:
-        return None
-    if isinstance(value, str):
-        value = datetime.fromisoformat(value.replace("Z", "+00:00"))
-    if not isinstance(value, datetime):
-        return None
-    if value.tzinfo is None:
-        return None
-    return value.astimezone(UTC)
-
-
-def utc_text(deployment_utc: datetime, seconds: float) -> str | None:
-    """ISO 8601 UTC text (0.1 s) of a time ``seconds`` after the deployment; None for NaN."""
-    if not math.isfinite(seconds):
-        return None
-    t = deployment_utc + timedelta(seconds=seconds)
-    return t.isoformat(timespec="milliseconds").replace("+00:00", "Z")

@@ -6,10 +6,13 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
+from datetime import datetime
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from app.engine.case import Case
+from app.engine.day import day_properties, with_crossing_utc, with_day
 from app.engine.live.outputs import LiveOutputs, live_outputs
 from app.engine.reach.model import DescentModel, FloatArray, Progress, _nominal_track, _to_lonlat
 from app.engine.reach.settings import TubeSettings
@@ -88,6 +91,11 @@ class TubeResult:
         Set by :func:`compute_tube`.
     workers : int or None
         Processes used by :func:`compute_tube`.
+    day : dict
+        The day's context of the case (``app.engine.day.day_properties``: provenance of the wind and
+        atmosphere, the deployment's UTC); empty for a stand-in model.
+    deployment_utc : datetime or None
+        The deployment's UTC time, for the UTC twins of crossing times in metrics.json.
     """
 
     settings: TubeSettings
@@ -104,6 +112,8 @@ class TubeResult:
     subproblem_summary: tuple[dict[str, Any], ...] = field(default=(), repr=False)
     wall_time_s: float | None = None
     workers: int | None = None
+    day: dict[str, Any] = field(default_factory=dict)
+    deployment_utc: datetime | None = None
     live: LiveOutputs | None = field(default=None, repr=False)
     """Probability regions, crossing-time windows and hazard zones (app.engine.live), None without them."""
 
@@ -123,7 +133,7 @@ class TubeResult:
     def metrics(self) -> dict[str, Any]:
         """The ``metrics.json`` document."""
         s = self.settings
-        return {
+        doc = {
             "method": "MOEA/D (pymoo, Tchebycheff), 8 quadrant subproblems per altitude, rings from the "
             "union archive of all subproblems; Monte Carlo target shooting for comparison",
             "simulations": int(self.simulations.get("total", 0)),
@@ -154,7 +164,9 @@ class TubeResult:
                 for m in self.altitude_metrics
             ],
             **(self.live.summary() if self.live else {}),
+            **self.day,
         }
+        return dict(with_crossing_utc(doc, self.deployment_utc))
 
     def _metric(self, altitude_m: float) -> AltitudeMetrics:
         for m in self.altitude_metrics:
@@ -225,13 +237,13 @@ class TubeResult:
                 "properties": {
                     "kind": "landing",
                     "altitude_m": round(float(h_m[-1]), 2),
-                    **(self.live.landing_window.properties(self.live.deployment_utc) if self.live else {}),
+                    **(self.live.landing_window.properties() if self.live else {}),
                 },
             }
         )
         if self.live is not None:
             features.extend(self.live.features(lambda e, n: _to_lonlat(case, e, n)))
-        return {"type": "FeatureCollection", "features": features}
+        return with_day(case, {"type": "FeatureCollection", "features": features})
 
 
 def _montecarlo(case: DescentModel, settings: TubeSettings, progress: Progress | None) -> MonteCarloResult | None:
@@ -363,6 +375,8 @@ def assemble_tube(
         n_failed=sum(r.n_failed for r in results),
         subproblem_summary=summary,
         live=live,
+        day=day_properties(case) if isinstance(case, Case) else {},
+        deployment_utc=case.deployment.utc if isinstance(case, Case) else None,
     )
 
 
@@ -379,6 +393,6 @@ def _live(case: DescentModel, settings: TubeSettings, tube: Tube, mc: MonteCarlo
         lambda e, n: _to_lonlat(case, e, n),
         rings_m=[(r.altitude_m, r.east_m, r.north_m) for r in tube.rings],
         ring_at=ring_at,
+        # UTC twins of every crossing time are added by app.engine.day (with_day) afterwards.
         zones=settings.zones,
-        deployment_utc=getattr(case.deployment, "utc", None),
     )
