@@ -129,3 +129,18 @@ def test_altitudes_above_the_state_are_refused(nominal) -> None:  # type: ignore
     with pytest.raises(CaseError) as err:
         resolve(JobKind.tube, spec)
     assert err.value.field == "job.altitudes_m[0]" and "tracked state" in err.value.message
+
+
+def test_a_state_given_in_utc_is_timed_from_the_deployment_utc(nominal) -> None:  # type: ignore[no-untyped-def]
+    case, tr = nominal
+    state = state_at(case, tr, 5000.0)
+    t = state.pop("time_s")
+    d = spec_with_state(case, {**state, "utc": "2020-12-16T17:32:30.000+08:00", "time_in_stage_s": 100.0})
+    assert t > 0
+    d["deployment"]["utc"] = "2020-12-16T09:30:00Z"  # ... or 150 s after the deployment
+    start = start_state(resolve(JobKind.simulate, Spec.from_dict(d)).case, None)
+    assert start is not None and start.time_s == pytest.approx(150.0)
+    d["deployment"]["utc"] = "2020-12-16T09:40:00Z"  # after the state: refused by name
+    with pytest.raises(CaseError) as err:
+        Spec.from_dict(d)
+    assert "state.utc" in [p.field for p in err.value.problems]
