@@ -42,6 +42,50 @@ class PolygonGeometry(_Open):
     coordinates: list[list[Position]] = Field(description="Exterior ring first (counter-clockwise), then holes.")
 
 
+class MultiPolygonGeometry(_Open):
+    type: Literal["MultiPolygon"]
+    coordinates: list[list[list[Position]]] = Field(description="Polygons, each exterior ring first, then holes.")
+
+
+# -- beside the worst case (issue 14, docs/live.md): probability regions, time windows, zones -----
+class TimeWindowProperties(_Open):
+    time_earliest_s: float | None = Field(default=None, description="First Monte Carlo crossing, s after deployment.")
+    time_nominal_s: float | None = Field(default=None, description="The nominal run's crossing, s after deployment.")
+    time_latest_s: float | None = Field(default=None, description="Latest Monte Carlo crossing, s after deployment.")
+
+
+class ProbabilityProperties(_Open):
+    kind: Literal["probability"]
+    level: float = Field(description="Probability the region holds: 0.5, 0.95 or 0.997 (highest-density region).")
+    altitude_m: float
+    area_m2: float
+    n_samples: int = Field(description="Crossings of the cloud the region was estimated from.")
+    reliable: bool = Field(description="At least 10 samples lie beyond the level.")
+
+
+class ProbabilityFeature(_Open):
+    type: Literal["Feature"]
+    geometry: PolygonGeometry | MultiPolygonGeometry
+    properties: ProbabilityProperties
+
+
+class ZoneProperties(_Open):
+    kind: Literal["zone"]
+    name: str
+    reachable: bool | None = Field(description="The ground ring intersects the zone (null without a ground ring).")
+    altitudes_m: list[float] = Field(description="Ring altitudes whose ring intersects the zone.")
+    probability: float | None = Field(description="Share of the Monte Carlo landings inside the zone.")
+    probability_ci: list[float] | None = Field(description="Its 95 % Wilson score interval.")
+    n_samples: int = Field(description="Monte Carlo landings (failed runs are not samples).")
+    closest_m: float | None = Field(description="Distance from the ground ring when not reachable, m.")
+
+
+class ZoneFeature(_Open):
+    type: Literal["Feature"]
+    geometry: PolygonGeometry
+    properties: ZoneProperties
+
+
 # -- simulate ---------------------------------------------------------------------------------------
 class SimulateTrackProperties(_Open):
     kind: Literal["nominal"]
@@ -83,7 +127,7 @@ class _AtAltitude(_Open):
     landing: bool = Field(description="True for the ground (landing) altitude.")
 
 
-class CloudProperties(_AtAltitude):
+class CloudProperties(_AtAltitude, TimeWindowProperties):
     kind: Literal["montecarlo_cloud"]
     n_points: int = Field(description="Runs that crossed this altitude.")
     n_failed: int = Field(description="Runs whose simulation failed (left out everywhere).")
@@ -139,10 +183,11 @@ class AreaFeature(_Open):
 
 
 class MonteCarloResult(_Open):
-    """A montecarlo job: per altitude its cloud, nominal and mean points, hulls and probability ellipses."""
+    """A montecarlo job: per altitude its cloud, nominal and mean points, hulls, probability ellipses and
+    highest-density regions; one feature per hazard zone of ``job.zones``."""
 
     type: Literal["FeatureCollection"]
-    features: list[CloudFeature | PointStatFeature | AreaFeature]
+    features: list[CloudFeature | PointStatFeature | AreaFeature | ProbabilityFeature | ZoneFeature]
 
 
 # -- sensitivity ------------------------------------------------------------------------------------
@@ -186,7 +231,7 @@ class SensitivityResult(_Open):
 
 
 # -- tube -------------------------------------------------------------------------------------------
-class RingProperties(_Open):
+class RingProperties(TimeWindowProperties):
     kind: Literal["ring"]
     altitude_m: float
     ring_area_m2: float
@@ -213,7 +258,7 @@ class TubeMonteCarloProperties(_Open):
     n: int
 
 
-class TubeLandingProperties(_Open):
+class TubeLandingProperties(TimeWindowProperties):
     kind: Literal["landing"]
     altitude_m: float
 
@@ -243,11 +288,14 @@ class TubeLandingFeature(_Open):
 
 
 class TubeResult(_Open):
-    """A tube job: one ring per altitude (the ground ring is the landing footprint), the nominal
-    track, the Monte Carlo check's points per altitude and the nominal landing."""
+    """A tube job: one ring per altitude (the ground ring is the landing footprint) with its
+    crossing-time window, the nominal track, the Monte Carlo check's points and highest-density
+    regions per altitude, the nominal landing, and one feature per hazard zone of ``job.zones``."""
 
     type: Literal["FeatureCollection"]
-    features: list[RingFeature | TubeTrackFeature | TubeCloudFeature | TubeLandingFeature]
+    features: list[
+        RingFeature | TubeTrackFeature | TubeCloudFeature | TubeLandingFeature | ProbabilityFeature | ZoneFeature
+    ]
 
 
 RESULT_MODELS: dict[str, type[BaseModel]] = {

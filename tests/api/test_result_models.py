@@ -29,7 +29,7 @@ def _features_by_kind(fc: dict[str, Any]) -> set[str]:
         (
             "montecarlo",
             {"n": 30, "seed": 1, "altitudes_m": [3000]},
-            {"montecarlo_cloud", "nominal", "mean", "convex_hull", "concave_hull", "ellipse"},
+            {"montecarlo_cloud", "nominal", "mean", "convex_hull", "concave_hull", "ellipse", "probability"},
         ),
         ("sensitivity", {"n": 4, "seed": 1, "altitudes_m": [3000]}, {"sensitivity"}),
     ],

@@ -64,8 +64,11 @@ def test_a_tracked_tube_with_zones_and_a_montecarlo_with_zones(
             assert done.job["status"] == "succeeded", (kind, done.job, stack.logs())
         tube = client.get(f"/api/v1/jobs/{ids['tube']}/result").json()
         mc = client.get(f"/api/v1/jobs/{ids['montecarlo']}/result").json()
-    for fc in (tube, mc):
+    from app.schemas.results import RESULT_MODELS
+
+    for fc, kind in ((tube, "tube"), (mc, "montecarlo")):
         check_feature_collection(fc, lon0, lat0, max_offset_deg=2.0)
+        RESULT_MODELS[kind].model_validate(fc)  # the documented result models hold the new features
     by_kind: dict[str, list[dict[str, Any]]] = {}
     for f in tube["features"]:
         by_kind.setdefault(f["properties"]["kind"], []).append(f["properties"])
