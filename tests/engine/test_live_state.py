@@ -62,7 +62,7 @@ def test_a_state_on_the_nominal_path_continues_the_nominal_flight(nominal) -> No
     # Attitude and rates come from the equilibrium, not the flown swing: metres, not tens of metres.
     miss = math.hypot(r.east_m[0, 1] - tr.landing_east_m, r.north_m[0, 1] - tr.landing_north_m)
     assert miss < 25.0
-    assert r.time_s[0, 1] == pytest.approx(tr.descent_time_s, abs=2.0)
+    assert r.time_s[0, 1] == pytest.approx(tr.descent_time_s, abs=0.5)
     # Both bodies start along the relative wind: the capsule below the hinge, the canopy above it.
     start = start_state(tracked, None)
     assert start is not None and start.stage == 1
