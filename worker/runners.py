@@ -88,7 +88,8 @@ def run_montecarlo(
         budget=budget,
     )
     summary = with_day(case, result.to_json(include_points=False))  # the GeoJSON has the day already
-    return Outcome(result.to_geojson(case), summary, int(summary.get("n_simulations", result.n + 1)))
+    geojson = result.to_geojson(case, zones=settings.zones)
+    return Outcome(geojson, summary, int(summary.get("n_simulations", result.n + 1)))
 
 
 def run_sensitivity(

@@ -237,8 +237,24 @@ class MonteCarloResult:
             }
         )
 
-    def to_geojson(self, case: DescentModel) -> dict[str, Any]:
-        """RFC 7946 FeatureCollection in WGS84 [lon, lat]; see :func:`build_geojson`."""
+    def live_clouds(self) -> list[Any]:
+        """The clouds with their crossing times, for :func:`app.engine.live.outputs.live_outputs`."""
+        from app.engine.live.outputs import Cloud
+
+        ok = ~self.failed
+        return [
+            Cloud(h, self.east_m[ok, j], self.north_m[ok, j], self.time_s[ok, j], c.nominal_time_s)
+            for j, (h, c) in enumerate(zip(self.altitudes_m, self.clouds, strict=True))
+        ]
+
+    def to_geojson(self, case: DescentModel, zones: Any = None) -> dict[str, Any]:
+        """RFC 7946 FeatureCollection in WGS84 [lon, lat]; see :func:`build_geojson`.
+
+        Beside it, per altitude, the highest-density regions (``kind: "probability"``) and the
+        crossing-time window on the cloud feature; with ``zones`` (``app.spec.zones.ZoneCollection``)
+        one ``kind: "zone"`` feature per zone with its landing probability (docs/live.md).
+        """
+        from app.engine.live.outputs import live_outputs
 
         def to_lonlat(east_m: FloatArray, north_m: FloatArray) -> tuple[FloatArray, FloatArray]:
             lon, lat = case.enu_to_lonlat(east_m, north_m)
@@ -246,7 +262,14 @@ class MonteCarloResult:
 
         from app.engine.day import with_day
 
-        return with_day(case, build_geojson(self, to_lonlat))
+        fc = build_geojson(self, to_lonlat)
+        # UTC twins of every crossing time are added by with_day (app.engine.day).
+        live = live_outputs(self.live_clouds(), float(case.ground_altitude_m), to_lonlat, zones=zones)
+        for f in fc["features"]:
+            if f["properties"].get("kind") == "montecarlo_cloud":
+                f["properties"].update(live.window_properties(f["properties"]["altitude_m"]))
+        fc["features"].extend(live.features(to_lonlat))
+        return with_day(case, fc)
 
 
 def _times(c: AltitudeCloud) -> dict[str, float]:
