@@ -120,6 +120,8 @@ def with_future_features(tube: dict[str, Any], top_m: float = 11_000.0) -> dict[
     ground = min(rings, key=lambda f: f["properties"]["altitude_m"])
     for f in tube["features"]:
         props = dict(f["properties"])
+        if props.get("kind") in ("probability", "zone"):
+            continue  # a real tube has its own now: the made-up ones below replace them, so counts are known
         if props.get("kind") == "ring":
             t = (top_m - props["altitude_m"]) / DESCENT_MPS
             props.update(
