@@ -92,7 +92,14 @@ class Settings(BaseSettings):
         default=None, description="Start a worker inside `tubes serve`; default: only without REDIS_URL."
     )
     worker_concurrency: int | None = Field(default=None, ge=1)
-    tube_part_size: int = Field(default=1, ge=1, le=64, description="Tube subproblems per Celery task.")
+    tube_parts: int | None = Field(
+        default=None,
+        ge=1,
+        le=400,
+        description="Celery tasks a tube job is split into, each solving its share of the subproblems in lock "
+        "step (one simulation batch per round); default: the worker processes alive when the job is planned "
+        "(the pools of every live worker), so that each process simulates whole batches.",
+    )
     tile_url: str = Field(
         default="https://tile.openstreetmap.org/{z}/{x}/{y}.png",
         description="Basemap tile URL template of the map page; empty = no basemap (grid and scale bar only).",

@@ -13,7 +13,7 @@ from __future__ import annotations
 import os
 import threading
 import time
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any
 
 from pydantic import Field, ValidationError
 
@@ -22,6 +22,7 @@ from app.spec import (
     DEFAULT_MONTECARLO_N,
     DEFAULT_SEED,
     DEFAULT_SOBOL_N,
+    DEFAULT_TUBE_BUDGET,
     SPEC_VERSION,
     Case,
     CaseError,
@@ -128,9 +129,11 @@ def resolve(kind: JobKind | str, spec: Spec, max_budget: int | None = None) -> R
     budget = requested if max_budget is None else min(requested or max_budget, max_budget)
     settings: SimulateSettings | MonteCarloSettings | SensitivitySettings | TubeSettings | None = None
     try:
-        settings = _settings(kind, case, spec)
+        settings = _settings(kind, case, spec, max_budget)
     except CaseError as exc:
         problems.extend(exc.problems)
+    if isinstance(settings, TubeSettings) and requested is None and settings.budget is not None:
+        budget = settings.budget  # the default tube budget: what the job shows is what it may run
     if settings is not None and not isinstance(settings, SimulateSettings):
         problems.extend(box_problems(case, settings.parameters))
     if problems or settings is None:
@@ -182,13 +185,14 @@ def run_size(settings: SimulateSettings | MonteCarloSettings | SensitivitySettin
 
 
 def _settings(
-    kind: JobKind, case: Case, spec: Spec
+    kind: JobKind, case: Case, spec: Spec, max_budget: int | None = None
 ) -> SimulateSettings | MonteCarloSettings | SensitivitySettings | TubeSettings:
     """The kind's settings; CaseError with every problem, located in the spec."""
     job = spec.settings()
     if kind is JobKind.tube:
+        default_budget = DEFAULT_TUBE_BUDGET if max_budget is None else min(DEFAULT_TUBE_BUDGET, max_budget)
         try:
-            return TubeSettings.resolve(case, job)
+            return TubeSettings.resolve(case, job, default_budget)
         except CaseError as exc:
             raise exc.under(("job",)) from None
     if kind is JobKind.simulate:
@@ -277,9 +281,6 @@ def estimate(resolved: ResolvedJob, worker_processes: int | None = None) -> dict
         "worker_processes": processes,
         "settings": resolved.settings.model_dump(mode="json"),
     }
-    if resolved.kind is JobKind.tube:
-        out["method"] = _TUBE_METHOD
+    if isinstance(resolved.settings, TubeSettings):
+        out["method"] = resolved.settings.method
     return out
-
-
-_TUBE_METHOD: Literal["moead"] = "moead"

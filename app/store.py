@@ -180,6 +180,9 @@ class WorkerRow(Base):
     pid: Mapped[int] = mapped_column(Integer)
     started_at: Mapped[datetime] = mapped_column(UTCDateTime)
     heartbeat_at: Mapped[datetime] = mapped_column(UTCDateTime, index=True)
+    # Added after the first release (nullable, see _ADDED_COLUMNS).
+    processes: Mapped[int | None] = mapped_column(Integer)
+    """Pool processes of this worker: a tube job is split into as many parts as the live workers have."""
 
 
 STAGE_NAMES = (
@@ -325,12 +328,13 @@ def make_engine(url: str, *, pooled: bool = True) -> Engine:
 _ADDED_COLUMNS: dict[str, tuple[str, ...]] = {
     "tubes_jobs": ("team", "version", "updated_at", "progress_at", "start_progress", "received_by", "received_at"),
     "tubes_job_parts": ("received_by", "received_at"),
+    "tubes_workers": ("processes",),
 }
 # What a worker calls: with ``outage_retry_s`` these wait for a database that is down (see JobStore).
 _PATIENT_METHODS = (
     "claim", "heartbeat", "status", "report_progress", "succeed", "fail", "get_job", "get_spec",
     "init_parts", "parts_not_done", "set_part_tasks", "add_task_ids", "claim_part", "part_results",
-    "part_count", "report_part_progress", "save_part", "claim_assembly",
+    "part_count", "report_part_progress", "save_part", "claim_assembly", "live_worker_processes",
 )  # fmt: skip
 
 
@@ -932,13 +936,16 @@ class JobStore:
         )
 
     # -- worker liveness and receipts -------------------------------------------------------------
-    def worker_beat(self, instance: str, hostname: str, pid: int) -> None:
-        """Record that worker ``instance`` (its main process) is alive now."""
+    def worker_beat(self, instance: str, hostname: str, pid: int, processes: int | None = None) -> None:
+        """Record that worker ``instance`` (its main process, with ``processes`` in its pool) is alive now."""
         now = utcnow()
         with self._session() as session:
-            res = session.execute(update(WorkerRow).where(WorkerRow.instance == instance).values(heartbeat_at=now))
+            res = session.execute(
+                update(WorkerRow).where(WorkerRow.instance == instance).values(heartbeat_at=now, processes=processes)
+            )
             if not res.rowcount:  # type: ignore[attr-defined]
-                session.add(WorkerRow(instance=instance, hostname=hostname, pid=pid, started_at=now, heartbeat_at=now))
+                session.add(WorkerRow(instance=instance, hostname=hostname, pid=pid, started_at=now, heartbeat_at=now,
+                                      processes=processes))  # fmt: skip
 
     def worker_gone(self, instance: str) -> None:
         """A worker that stops cleanly says so (what it had received was handed back to the broker)."""
@@ -953,6 +960,20 @@ class JobStore:
                 select(WorkerRow.instance, WorkerRow.hostname).where(WorkerRow.heartbeat_at >= cutoff)
             ).all()
         return [(str(i), str(h)) for i, h in rows]
+
+    def live_worker_processes(self, timeout_s: float) -> int:
+        """Pool processes of the workers whose heartbeat is fresher than ``timeout_s`` (0 if none is known).
+
+        A worker that did not say its pool size counts as one process.
+        """
+        cutoff = utcnow() - timedelta(seconds=timeout_s)
+        with self._session() as session:
+            total = session.execute(
+                select(func.coalesce(func.sum(func.coalesce(WorkerRow.processes, 1)), 0)).where(
+                    WorkerRow.heartbeat_at >= cutoff
+                )
+            ).scalar_one()
+        return int(total)
 
     def prune_workers(self, older_than_s: float = 86400.0) -> None:
         cutoff = utcnow() - timedelta(seconds=older_than_s)

@@ -7,6 +7,8 @@ child builds the context, and ``worker_process_init`` clears anything inherited.
 from __future__ import annotations
 
 import os
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 from app.config import Settings, get_settings
@@ -40,11 +42,35 @@ def reset_context(concurrency: int | None = None) -> None:
     global _context
     _context = None
     if concurrency:
-        try:
-            import numba
+        # Each pool process already runs on a core; numba threads per process beyond the share
+        # would only oversubscribe them: processes x threads = cores.
+        _set_numba_threads((os.cpu_count() or 1) // concurrency)
 
-            # Each pool process already runs on a core; numba threads per process beyond the share
-            # would only oversubscribe them.
-            numba.set_num_threads(max(1, min(numba.config.NUMBA_NUM_THREADS, (os.cpu_count() or 1) // concurrency)))  # type: ignore[attr-defined]
-        except Exception:  # numba missing or its threading layer refusing: run as is
-            pass
+
+def _set_numba_threads(threads: int) -> int | None:
+    """Set this process's numba threads (within numba's pool); returns the previous count, None if refused."""
+    try:
+        import numba
+
+        before = int(numba.get_num_threads())
+        numba.set_num_threads(max(1, min(numba.config.NUMBA_NUM_THREADS, threads)))  # type: ignore[attr-defined]
+        return before
+    except Exception:  # numba missing or its threading layer refusing: run as is
+        return None
+
+
+@contextmanager
+def all_cores() -> Iterator[None]:
+    """Let this pool process's numba threads use every core of the machine for a while.
+
+    For the steps of a tube job that no other process shares (the plan's nominal and seed batch,
+    the assembly's Monte Carlo check): the job's other parts are done or not yet started, so the
+    other pool processes are idle unless another job keeps them busy, and then the cores are
+    oversubscribed for those seconds only.
+    """
+    before = _set_numba_threads(os.cpu_count() or 1)
+    try:
+        yield
+    finally:
+        if before is not None:
+            _set_numba_threads(before)

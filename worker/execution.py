@@ -8,6 +8,7 @@ running with a stale heartbeat, which the sweeper re-queues.
 from __future__ import annotations
 
 import logging
+import os
 import uuid
 
 from celery import Celery, chord
@@ -19,7 +20,7 @@ from app.preflight import ResolvedJob
 from app.schemas.jobs import JobStatus
 from app.spec import Case, CaseError
 from app.store import ASSEMBLY_STAGE, FANOUT_STAGE, JobRecord, is_outage
-from worker.context import WorkerContext
+from worker.context import WorkerContext, all_cores
 from worker.progress import JobCancelledError, JobMonitor
 from worker.runners import run_local
 
@@ -64,18 +65,36 @@ def execute_job(ctx: WorkerContext, app: Celery, job_id: str, hostname: str) -> 
         return "failed"
 
 
+def tube_part_count(ctx: WorkerContext, n_subproblems: int) -> int:
+    """How many parts a tube job is split into: ``TUBES_TUBE_PARTS``, else the live worker processes.
+
+    One part per pool process of every live worker (their heartbeats say their pool sizes), so that
+    each process lock-steps its share of the subproblems and simulates one batch per round, as
+    ``tubes tube`` does with one group per core. Without any heartbeat yet: this host's share,
+    ``TUBES_WORKER_CONCURRENCY`` or one per core.
+    """
+    store, settings = ctx.store, ctx.settings
+    parts = settings.tube_parts or store.live_worker_processes(settings.worker_timeout_s)
+    if not parts:
+        parts = settings.worker_concurrency or os.cpu_count() or 1
+    return max(1, min(parts, n_subproblems))
+
+
 def _start_tube(ctx: WorkerContext, app: Celery, job: JobRecord, case: Case, tube_settings: TubeSettings) -> str:
-    from app.engine.reach import plan_tube
+    from app.engine.reach import lockstep_groups, plan_tube
 
     store, settings = ctx.store, ctx.settings
     with JobMonitor(store, job.id, interval_s=settings.heartbeat_interval_s, weight=PLAN_SHARE) as monitor:
         monitor.progress(0.0, "plan")
-        subs = plan_tube(case, tube_settings)
+        with all_cores():
+            subs = plan_tube(case, tube_settings)
         monitor.progress(1.0, "plan")
-    size = settings.tube_part_size
-    groups = [[sub.to_dict() for sub in subs[i : i + size]] for i in range(0, len(subs), size)]
-    store.init_parts(job.id, groups)
-    todo = store.parts_not_done(job.id)  # a re-run keeps the parts finished before its worker died
+    if not store.part_count(job.id):
+        # The same round-robin groups as `tubes tube` with as many processes; a re-run of the plan
+        # (its worker died) keeps the parts made before, finished ones included.
+        groups = lockstep_groups(subs, tube_part_count(ctx, len(subs)))
+        store.init_parts(job.id, [[sub.to_dict() for sub in group] for group in groups])
+    todo = store.parts_not_done(job.id)
     if not todo:
         app.send_task(TASK_TUBE_ASSEMBLE, args=[None, job.id], queue=settings.queue)
         return "assembling"
@@ -147,7 +166,7 @@ def execute_assembly(ctx: WorkerContext, job_id: str) -> str:
         with JobMonitor(
             store, job_id, interval_s=settings.heartbeat_interval_s,
             base=ASSEMBLY_BASE, weight=1.0 - ASSEMBLY_BASE, stage_prefix=f"{ASSEMBLY_STAGE}: ",
-        ) as monitor:  # fmt: skip
+        ) as monitor, all_cores():  # fmt: skip
             tube = assemble_tube(case, tube_settings, results, monitor.progress)
         metrics = tube.metrics()
         store.succeed(

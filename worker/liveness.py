@@ -34,8 +34,9 @@ MAX_PENDING_RECEIPTS = 10_000
 class WorkerLiveness:
     """Heartbeat of one worker instance plus its message receipts, written by a daemon thread."""
 
-    def __init__(self, store_url: str, hostname: str, interval_s: float) -> None:
+    def __init__(self, store_url: str, hostname: str, interval_s: float, processes: int | None = None) -> None:
         self.hostname = hostname
+        self.processes = processes
         self.instance = f"{hostname}#{uuid.uuid4().hex[:12]}"
         self.interval_s = interval_s
         self.store = JobStore(store_url, pooled=False)
@@ -61,7 +62,7 @@ class WorkerLiveness:
             now = time.monotonic()
             try:
                 if now >= next_beat:
-                    self.store.worker_beat(self.instance, self.hostname, os.getpid())
+                    self.store.worker_beat(self.instance, self.hostname, os.getpid(), self.processes)
                     next_beat = now + self.interval_s
                 with self._lock:
                     batch = list(self._pending)

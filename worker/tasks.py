@@ -30,15 +30,21 @@ from worker.liveness import WorkerLiveness
 log = logging.getLogger(__name__)
 T = TypeVar("T")
 _liveness: WorkerLiveness | None = None
+_pool_processes: int | None = None
 
 
 @worker_init.connect
 def _start_liveness(sender: Any = None, **_: Any) -> None:
     # In the main process, before the pool starts: the first message may come right after.
-    global _liveness
+    global _liveness, _pool_processes
     settings = get_settings()
+    # The pool size as the worker resolved it (--concurrency, TUBES_WORKER_CONCURRENCY or the cores);
+    # app.conf does not hold a command-line --concurrency. The pool processes fork from here and
+    # inherit it (their numba threads), and the heartbeat publishes it (a tube's part count).
+    concurrency = getattr(sender, "concurrency", None)
+    _pool_processes = concurrency if isinstance(concurrency, int) and concurrency > 0 else None
     _liveness = WorkerLiveness(settings.store_url, str(getattr(sender, "hostname", None) or "worker"),
-                               settings.worker_heartbeat_s)  # fmt: skip
+                               settings.worker_heartbeat_s, _pool_processes)  # fmt: skip
     _liveness.start()
 
 
@@ -76,7 +82,7 @@ def _fresh_process(**_: Any) -> None:
     # A pool process must not outlive its worker: an orphan would go on computing a job whose
     # heartbeat the sweeper is about to declare dead (and hand to another worker).
     set_parent_death_signal(signal.SIGKILL)
-    reset_context(current_app.conf.worker_concurrency)
+    reset_context(_pool_processes or current_app.conf.worker_concurrency)
 
 
 @shared_task(name=TASK_RUN_JOB, bind=True)

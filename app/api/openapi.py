@@ -9,7 +9,8 @@ from typing import Any
 from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 
-from app.spec import example_jobs
+from app.config import Settings
+from app.spec import PAPER_GENERATIONS, PAPER_POPULATION, Spec, example_jobs
 
 log = logging.getLogger(__name__)
 
@@ -31,6 +32,40 @@ def job_examples() -> dict[str, Any]:
         }
         for kind, (summary, job) in example_jobs().items()
     }
+
+
+def default_tube_cost(settings: Settings) -> dict[str, Any] | None:
+    """POST /jobs/estimate of the map form's default: a CE-5 tube job with no job settings (None if it fails)."""
+    try:
+        from app.api.routes.cases import builtin_case
+        from app.engine.reach import TubeSettings
+        from app.jobs import preflight
+        from app.preflight import estimate
+
+        spec = builtin_case("ce5")
+        resolved = preflight("tube", Spec.model_validate(spec), settings)
+        paper = TubeSettings.from_job(resolved.case, {"population": PAPER_POPULATION, "generations": PAPER_GENERATIONS})
+        return {**estimate(resolved, settings.worker_concurrency), "paper_simulations": paper.max_simulations}
+    except Exception as exc:  # the docs must render even if the engine cannot run here
+        log.warning("no default tube cost in the OpenAPI document: %s", exc)
+        return None
+
+
+def describe_default_tube(schema: dict[str, Any], cost: dict[str, Any]) -> None:
+    """Say in POST /jobs and POST /jobs/estimate what the default tube job costs on this server."""
+    text = (
+        f"\n\nA tube job with no job settings (what the map's form submits as shown) runs the "
+        f"{cost['method']} method within the default budget of {cost['budget']:,} simulations: at most "
+        f"{cost['simulations']:,} simulations, about {cost['estimated_s']:.0f} s on this server "
+        f"({cost['rate_descents_per_s']:.0f} CE-5 descents per second per worker process, measured here, "
+        f"{cost['worker_processes']} worker processes). The paper's run (job.population {PAPER_POPULATION}, "
+        f"job.generations {PAPER_GENERATIONS}) is up to {cost['paper_simulations']:,} simulations. "
+        "POST /api/v1/jobs/estimate gives any job's cost before it is submitted."
+    )
+    for path in ("/api/v1/jobs", "/api/v1/jobs/estimate"):
+        operation = schema.get("paths", {}).get(path, {}).get("post")
+        if isinstance(operation, dict):
+            operation["description"] = operation.get("description", operation.get("summary", "")) + text
 
 
 UNREADABLE_BODY = {
@@ -63,6 +98,16 @@ def install(app: FastAPI) -> None:
             body = schema["paths"].get("/api/v1/jobs", {}).get("post", {}).get("requestBody", {})
             media = body.get("content", {}).get("application/json")
             examples = job_examples()
+            cost = default_tube_cost(app.state.settings)
+            if cost is not None:
+                describe_default_tube(schema, cost)
+                if "tube" in examples:
+                    case = {k: v for k, v in examples["tube"]["value"]["spec"].items() if k != "job"}
+                    examples["tube_default"] = {
+                        "summary": f"The default tube ({cost['simulations']:,} simulations, about "
+                        f"{cost['estimated_s']:.0f} s here)",
+                        "value": {"kind": "tube", "spec": case},
+                    }
             if media is not None and examples:
                 media["examples"] = examples
             app.openapi_schema = schema

@@ -12,7 +12,7 @@ from rich.table import Table
 
 from app.commands.progress import progress_bar
 from app.commands.spec_input import DryRunOpt, OutOpt, SeedOpt, SpecArg, dry_run, refuse, resolve_spec
-from app.spec import CaseError, JobKind
+from app.spec import DEFAULT_TUBE_BUDGET, CaseError, JobKind
 
 if TYPE_CHECKING:
     from app.engine.descent_model import DescentModel
@@ -58,7 +58,12 @@ def tube(
     spec: SpecArg,
     out: OutOpt,
     budget: Annotated[
-        int | None, typer.Option("--budget", help="Max simulations of the whole job; reduces population/generations.")
+        int | None,
+        typer.Option(
+            "--budget",
+            help=f"Max simulations of the whole job; reduces population/generations (default {DEFAULT_TUBE_BUDGET} "
+            "when the spec's job names no budget, population or generations).",
+        ),
     ] = None,
     seed: SeedOpt = None,
     altitudes: Annotated[

@@ -30,9 +30,23 @@ DEFAULT_SOBOL_N = 1024
 #: MOEA/D population and generations of the paper (section 5.1).
 PAPER_POPULATION = 200
 PAPER_GENERATIONS = 100
+#: Budget of a tube job that names no budget, population or generations (what the map's form submits).
+#: The paper's run is 784,534 simulations (about 50 minutes on two cores); 20,000 gives at least
+#: 99.58 % of its ring area at every CE-5 altitude (docs/tube.md) in seconds. The paper's run is
+#: asked for by naming its population and generations (200 and 100).
+DEFAULT_TUBE_BUDGET = 20_000
+
+#: Tube boundary methods, by the name `job.method` takes. A second method is one more entry here
+#: (and its solver in app.engine.reach); every check, schema and document reads this table.
+TUBE_METHODS: dict[str, str] = {
+    "moead": "the paper's: eight bi-objective quadrant problems per altitude solved by MOEA/D (pymoo, "
+    "Tchebycheff), rings from the union of their boundary candidates",
+}
 
 MontecarloDesign = Literal["random", "sobol"]
 InitialPopulation = Literal["random", "corners", "edges"]
+TubeMethod = Literal["moead"]
+DEFAULT_TUBE_METHOD: TubeMethod = "moead"
 JobAltitude = Annotated[float, Strict(), LIMITS["job.altitudes_m[]"]]
 ParameterName = Annotated[str, Strict(), Field(max_length=64, json_schema_extra={"enum": list(PARAMETER_NAMES)})]
 
@@ -85,7 +99,16 @@ class JobSettings(SpecModel):
         default=None,
     )
     budget: Annotated[int, LIMITS["job.budget"]] | None = described(
-        "Most simulations this job may run (all kinds); a tube reduces its run to fit.", default=None
+        "Most simulations this job may run (all kinds); a tube reduces its run to fit (default for a tube that "
+        f"names no budget, population or generations: {DEFAULT_TUBE_BUDGET}; POST /api/v1/jobs/estimate gives "
+        "its time).",
+        default=None,
+    )
+    method: TubeMethod | None = described(
+        "tube: how the boundary is found; "
+        + "; ".join(f"{name} = {what}" for name, what in TUBE_METHODS.items())
+        + f" (default {DEFAULT_TUBE_METHOD}).",
+        default=None,
     )
     population: Annotated[int, LIMITS["job.population"]] | None = described(
         f"tube: MOEA/D population per subproblem (default {PAPER_POPULATION}, the paper's).", default=None

@@ -52,6 +52,9 @@ def test_writes_every_file(small_run: Path) -> None:
 def test_metrics_contract(small_run: Path) -> None:
     m = json.loads((small_run / "metrics.json").read_text())
     assert isinstance(m["simulations"], int)
+    assert m["method"] == "moead" and m["settings"]["method"] == "moead"
+    geojson = json.loads((small_run / "tube.geojson").read_text())
+    assert geojson["properties"] == {"kind": "tube", "method": "moead"}
     # 2 nominal runs, 16 x 10 x 2 optimiser evaluations at most, 100 Monte Carlo runs + their nominal.
     assert 100 < m["simulations"] <= 2 + 16 * 10 * 2 + 101
     assert [a["altitude_m"] for a in m["altitudes"]] == [9000.0, 3000.0]
@@ -114,3 +117,16 @@ def test_bad_input_names_the_field(tmp_path: Path, job: dict[str, Any], args: li
     assert result.exit_code == 2
     assert field in _text(result)
     assert not (tmp_path / "out" / "metrics.json").exists()
+
+
+def test_the_default_run_is_the_default_budget_not_the_papers(tmp_path: Path) -> None:
+    from app.spec import DEFAULT_TUBE_BUDGET
+
+    result = _run("ce5", "--out", str(tmp_path / "out"), "--dry-run")
+    assert result.exit_code == 0, _text(result)
+    est = json.loads(result.stdout)
+    assert est["budget"] == DEFAULT_TUBE_BUDGET and est["simulations"] <= DEFAULT_TUBE_BUDGET
+    assert est["method"] == "moead" and est["settings"]["budget_note"].startswith("default budget")
+    paper = _run(str(_spec(tmp_path, {"population": 200, "generations": 100})), "--out", str(tmp_path), "--dry-run")
+    assert paper.exit_code == 0, _text(paper)
+    assert json.loads(paper.stdout)["settings"]["budget"] is None  # the paper's run, uncapped

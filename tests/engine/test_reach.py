@@ -341,13 +341,30 @@ def test_bad_jobs_name_the_field(ce5: Any, job: Any, field_name: str) -> None:
     assert err.value.field == field_name
 
 
-def test_defaults_are_the_papers(ce5: Any) -> None:
-    s = TubeSettings.from_job(ce5, {})
+def test_the_paper_settings_when_named(ce5: Any) -> None:
+    s = TubeSettings.from_job(ce5, {"population": 200, "generations": 100})
+    assert s.method == "moead"
     assert s.altitudes_m == (9000.0, 7000.0, 5000.0, 3000.0, 1000.0)
     assert s.parameters == ("wind_direction_deg", "wind_speed_pct", "density_pct", "deployment_altitude_m",
                             "drag_area_m2", "east_offset_m")  # fmt: skip
     assert (s.population, s.generations, s.initial, s.n_subproblems) == (200, 100, "random", 40)
     assert s.planned_evaluations == 40 * 200 * 101
+    assert s.budget is None and s.budget_note == ""
+
+
+def test_the_default_job_is_the_default_budget(ce5: Any) -> None:
+    """No budget, population or generations: the reduced run of DEFAULT_TUBE_BUDGET, not the paper's."""
+    from app.spec import DEFAULT_TUBE_BUDGET, JobSettings
+
+    s = TubeSettings.from_job(ce5, {})
+    assert s.method == "moead" and s.budget == DEFAULT_TUBE_BUDGET
+    assert s == TubeSettings.from_job(ce5, {"budget": DEFAULT_TUBE_BUDGET, "method": "moead"}).model_copy(
+        update={"budget_note": s.budget_note}
+    )
+    assert s.budget_note.startswith("default budget") and s.max_simulations <= DEFAULT_TUBE_BUDGET
+    # A population or generations alone is a run the job chose: no default budget then.
+    assert TubeSettings.from_job(ce5, {"population": 20}).budget is None
+    assert TubeSettings.resolve(ce5, JobSettings(), default_budget=None).population == 200
 
 
 @pytest.mark.parametrize("budget", [5_000, 20_000, 100_000])
@@ -382,7 +399,8 @@ def test_ce5_small_budget_ring_contains_the_monte_carlo_cloud(ce5: Any) -> None:
 def test_paper_settings_on_the_zonotope() -> None:
     """Population 200, 100 generations, random start: ring area within 0.1 % of the exact image."""
     m = linear_map()
-    s = TubeSettings.from_job(m, {"altitudes_m": [1000], "parameters": list("abcdef"), "n": 0})
+    s = TubeSettings.from_job(m, {"altitudes_m": [1000], "parameters": list("abcdef"), "n": 0, "population": 200,
+                                  "generations": 100})  # fmt: skip
     ring = compute_tube(m, s).tube.rings[0]
     true = shapely.Polygon(m.zonotope_m(1000.0))
     assert 0.999 <= _polygon(ring).area / true.area <= 1.0 + 1e-9

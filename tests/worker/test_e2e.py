@@ -159,8 +159,10 @@ def test_tube_fans_out_over_the_workers(make_stack: Any, redis_url: str, ce5: di
     store = JobStore(stack.store_url)
     workers = store.part_workers(job_id)
     store.dispose()
-    assert len(workers) == 8  # 8 subproblems at one altitude, one task each
-    assert len({w for w in workers.values()}) >= 2, f"the chord did not spread over the workers: {workers}"
+    # 8 subproblems at one altitude in one part per live worker process (two workers of one), each
+    # part lock-stepping its four subproblems.
+    assert len(workers) == 2, workers
+    assert len({w for w in workers.values()}) == 2, f"the chord did not spread over the workers: {workers}"
 
 
 def _children(pid: int) -> list[int]:
@@ -280,7 +282,8 @@ def test_tube_survives_a_worker_killed_during_fan_out(make_stack: Any, redis_url
     stack.start_worker(concurrency=1, label="steady")
     stack.start_api()
     with stack.client() as client:
-        spec = spec_with(ce5, altitudes_m=[3000], population=16, generations=12, n=30, seed=9)
+        # Two parts (one per worker process) of four subproblems, each a few seconds of lock step.
+        spec = spec_with(ce5, altitudes_m=[3000], population=16, generations=40, n=30, seed=9)
         job_id = submit(client, "tube", spec)
         wait_job(client, job_id, stop=lambda j: j["stage"] == "subproblems" and j["progress"] > 0.1, timeout_s=120)
         doomed.kill_group(signal.SIGKILL)
@@ -297,4 +300,4 @@ def test_tube_survives_a_worker_killed_during_fan_out(make_stack: Any, redis_url
     with store.engine.connect() as conn:
         attempts = conn.execute(select(JobPartRow.attempts).where(JobPartRow.job_id == job_id)).scalars().all()
     store.dispose()
-    assert len(attempts) == 8 and max(attempts) == 2, f"no part was re-run after the kill: {attempts}"
+    assert len(attempts) == 2 and max(attempts) == 2, f"no part was re-run after the kill: {attempts}"

@@ -42,7 +42,7 @@ def test_a_tube_job_validates_its_case_once_in_the_api_and_once_per_task(
     monkeypatch.setattr(spec_case, "case_problems", counted)
     settings = get_settings(
         data_dir=tmp_path / "var", database_url=f"sqlite:///{tmp_path / 'tubes.sqlite'}", redis_url=None,
-        api_keys=[KEY], sweep_interval_s=0, embedded_worker=False,
+        api_keys=[KEY], sweep_interval_s=0, embedded_worker=False, tube_parts=3,
     )  # fmt: skip
     job = {"altitudes_m": [3000], "population": 10, "generations": 1, "n": 0, "seed": 5}
     with TestClient(create_app(settings)) as client:
@@ -64,7 +64,8 @@ def test_a_tube_job_validates_its_case_once_in_the_api_and_once_per_task(
     phase = "plan"
     assert execute_job(ctx, celery, job_id, "test-worker").startswith("fanned out")
     parts = store.parts_not_done(job_id)
-    assert len(parts) == stored.settings.n_subproblems == 8
+    # No worker has said it is alive here: one part per process of this host's pool (TUBES_TUBE_PARTS).
+    assert stored.settings.n_subproblems == 8 and len(parts) == settings.tube_parts == 3
     for idx in parts:
         phase = f"part {idx}"
         assert execute_part(ctx, celery, job_id, idx, False, "test-worker") == idx

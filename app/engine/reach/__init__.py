@@ -34,7 +34,7 @@ from __future__ import annotations
 
 from app.engine.reach.assembly import AltitudeMetrics, TubeResult, assemble_tube
 from app.engine.reach.linear import LinearMap
-from app.engine.reach.local import compute_tube, solve_local
+from app.engine.reach.local import compute_tube, lockstep_groups, solve_local
 from app.engine.reach.moead import solve_subproblem, solve_subproblems
 from app.engine.reach.settings import PAPER_ALTITUDES_M, PAPER_PARAMETERS, TubeSettings, seed_count, seed_design
 from app.engine.reach.subproblem import Subproblem, SubproblemResult, plan_tube
@@ -50,6 +50,7 @@ __all__ = [
     "TubeSettings",
     "assemble_tube",
     "compute_tube",
+    "lockstep_groups",
     "plan_tube",
     "seed_count",
     "seed_design",

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from app.engine.geo import feature_collection
 from app.engine.reach.model import DescentModel, FloatArray, Progress, _nominal_track, _to_lonlat
 from app.engine.reach.settings import TubeSettings
 from app.engine.reach.subproblem import SubproblemResult
@@ -118,8 +119,9 @@ class TubeResult:
         """The ``metrics.json`` document."""
         s = self.settings
         return {
-            "method": "MOEA/D (pymoo, Tchebycheff), 8 quadrant subproblems per altitude, rings from the "
-            "union archive of all subproblems; Monte Carlo target shooting for comparison",
+            "method": s.method,
+            "method_description": "MOEA/D (pymoo, Tchebycheff), 8 quadrant subproblems per altitude, rings from "
+            "the union archive of all subproblems; Monte Carlo target shooting for comparison",
             "simulations": int(self.simulations.get("total", 0)),
             "simulations_breakdown": dict(self.simulations),
             "evaluations": self.evaluations,
@@ -213,7 +215,7 @@ class TubeResult:
                 "properties": {"kind": "landing", "altitude_m": round(float(h_m[-1]), 2)},
             }
         )
-        return {"type": "FeatureCollection", "features": features}
+        return feature_collection(features, {"kind": "tube", "method": self.settings.method})
 
 
 def _montecarlo(

@@ -45,8 +45,13 @@ def _solve_group(case: DescentModel, subs: list[Subproblem], group: int) -> list
     return solve_subproblems(case, subs, report)
 
 
-def _groups(subs: Sequence[Subproblem], n: int) -> list[list[Subproblem]]:
-    # Round robin over the plan (altitude-major) gives every worker the same mix of altitudes.
+def lockstep_groups(subs: Sequence[Subproblem], n: int) -> list[list[Subproblem]]:
+    """The subproblems in ``n`` groups (fewer if there are fewer subproblems), each solved in lock step.
+
+    Round robin over the plan (altitude-major) gives every group the same mix of altitudes, so the
+    groups take about the same time. ``tubes tube`` and the service's parts split alike: with as many
+    processes they cache the same vectors and count the same simulations.
+    """
     return [list(subs[i::n]) for i in range(n) if subs[i::n]]
 
 
@@ -73,7 +78,7 @@ def solve_local(
     n_workers = max(1, min(workers if workers is not None else (os.cpu_count() or 1), len(subproblems)))
     if n_workers == 1:
         return solve_subproblems(case, subproblems, report)
-    groups = _groups(subproblems, n_workers)
+    groups = lockstep_groups(subproblems, n_workers)
     weights = [sum(s.evaluations for s in g) for g in groups]
     fractions = [0.0] * len(groups)
     ctx = multiprocessing.get_context("spawn")

@@ -3,6 +3,7 @@ process (:func:`solve_subproblems`, :func:`solve_subproblem`)."""
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -12,6 +13,9 @@ from numpy.typing import NDArray
 from app.engine.reach.model import DescentModel, FloatArray, Progress, _simulate
 from app.engine.reach.subproblem import Subproblem, SubproblemResult
 from app.engine.tube import boundary_candidates, frame_objectives
+
+#: Longest stretch of lock-step rounds without a progress call, seconds.
+PROGRESS_INTERVAL_S = 0.5
 
 
 class _Archive:
@@ -256,7 +260,9 @@ def solve_subproblems(
     subproblems : sequence of Subproblem
         From one :func:`plan_tube` (same altitudes and parameters).
     progress : callable, optional
-        ``progress(fraction, "subproblems")``, about a hundred calls.
+        ``progress(fraction, "subproblems")``: at every percent, and at least every
+        ``PROGRESS_INTERVAL_S`` of work in between, so that a caller that cancels or beats a heartbeat
+        in its callback is heard within a second however large the group.
     """
     if not subproblems:
         return []
@@ -268,6 +274,7 @@ def solve_subproblems(
     runs = [_Run(sub, archive) for sub in subproblems]
     total = sum(sub.evaluations for sub in subproblems)
     done, reported = 0, -1.0
+    reported_at = time.monotonic()
     active = list(runs)
     while active:
         Xs = [run.ask() for run in active]
@@ -280,8 +287,11 @@ def solve_subproblems(
             start = stop
         done += len(U)
         active = [run for run in active if not run.done]
-        if progress is not None and (done / total - reported >= 0.01 or not active):
-            reported = done / total
+        now = time.monotonic()
+        if progress is not None and (
+            done / total - reported >= 0.01 or now - reported_at >= PROGRESS_INTERVAL_S or not active
+        ):
+            reported, reported_at = done / total, now
             progress(reported, "subproblems")
     return [run.result() for run in runs]
 

@@ -22,6 +22,8 @@ from app.engine.tube import DEFAULT_N_ANGLES, FRAMES_DEG
 from app.spec import (
     DEFAULT_MONTECARLO_N,
     DEFAULT_SEED,
+    DEFAULT_TUBE_BUDGET,
+    DEFAULT_TUBE_METHOD,
     LIMITS,
     PAPER_ALTITUDES_M,
     PAPER_GENERATIONS,
@@ -32,6 +34,7 @@ from app.spec import (
     JobSettings,
     Problem,
     ResolvedModel,
+    TubeMethod,
     resolve_altitudes,
 )
 
@@ -210,6 +213,8 @@ class TubeSettings(ResolvedModel):
 
     Attributes
     ----------
+    method : str
+        The boundary method (``app.spec.TUBE_METHODS``): "moead", the paper's.
     altitudes_m : tuple of float
         Ring altitudes above sea level, highest first, metres.
     parameters : tuple of str
@@ -218,7 +223,8 @@ class TubeSettings(ResolvedModel):
         MOEA/D population (= number of weight vectors) and generations per subproblem, after any
         reduction for the budget.
     budget : int or None
-        Maximum simulations of the whole job (nominal runs, every subproblem, Monte Carlo check).
+        Maximum simulations of the whole job (nominal runs, every subproblem, Monte Carlo check); the
+        default budget when the job names none and no population or generations either.
     seed : int
         Seed of the optimiser; subproblem i uses a stream derived from (seed, i).
     mc_n : int
@@ -241,6 +247,7 @@ class TubeSettings(ResolvedModel):
     """
 
     kind: Literal["tube"] = "tube"
+    method: TubeMethod = DEFAULT_TUBE_METHOD
     altitudes_m: tuple[float, ...]
     parameters: tuple[str, ...]
     population: int = PAPER_POPULATION
@@ -286,7 +293,9 @@ class TubeSettings(ResolvedModel):
         return self.overhead_simulations + self.planned_evaluations
 
     @staticmethod
-    def resolve(model: DescentModel, job: JobSettings) -> TubeSettings:
+    def resolve(
+        model: DescentModel, job: JobSettings, default_budget: int | None = DEFAULT_TUBE_BUDGET
+    ) -> TubeSettings:
         """Derive the run from a spec's validated ``job`` settings and the model.
 
         Parameters
@@ -294,10 +303,14 @@ class TubeSettings(ResolvedModel):
         model : Case or any descent model
             Gives the uncertain parameters, the ground and the deployment altitude.
         job : app.spec.JobSettings
-            Fields read: ``altitudes_m``, ``parameters`` (or ``sensitivity.selected``), ``population``,
-            ``generations``, ``budget``, ``seed``, ``n`` (Monte Carlo samples of the comparison),
-            ``mc_seed``, ``n_angles``, ``initial`` (default random, seeded when the budget reduces
-            the run). The other fields belong to other kinds.
+            Fields read: ``method``, ``altitudes_m``, ``parameters`` (or ``sensitivity.selected``),
+            ``population``, ``generations``, ``budget``, ``seed``, ``n`` (Monte Carlo samples of the
+            comparison), ``mc_seed``, ``n_angles``, ``initial`` (default random, seeded when the
+            budget reduces the run). The other fields belong to other kinds.
+        default_budget : int or None
+            The budget of a job that names no budget, population or generations (default
+            ``app.spec.DEFAULT_TUBE_BUDGET``: a default job runs in seconds, not the paper's 50
+            minutes); None runs the paper's settings then.
 
         Raises
         ------
@@ -308,6 +321,9 @@ class TubeSettings(ResolvedModel):
         """
         parameters = _check_parameters(model, job)
         altitudes = resolve_altitudes(model, job.altitudes_m, parameters)
+        defaulted = job.budget is None and job.population is None and job.generations is None
+        if defaulted and default_budget is not None:
+            job = job.model_copy(update={"budget": default_budget})
         seed = DEFAULT_SEED if job.seed is None else job.seed
         mc_n = DEFAULT_MONTECARLO_N if job.n is None else job.n
         if not _MC_N.contains(mc_n):
@@ -336,7 +352,10 @@ class TubeSettings(ResolvedModel):
                         break
         overhead += seed_count(initial, d)
         pop, gen, note = _derive_run(job.budget, n_sub, overhead, job.population, job.generations)
+        if defaulted and note:
+            note = f"default {note}"
         return TubeSettings(
+            method=DEFAULT_TUBE_METHOD if job.method is None else job.method,
             altitudes_m=altitudes,
             parameters=parameters,
             population=pop,
