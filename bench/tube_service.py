@@ -15,7 +15,8 @@ Every service mode first runs a small warm-up tube, so that each pool process ha
 as a running service has; the CLI pays its start-up every time, which is part of what a user waits
 for. The runs also check that every mode drew the same rings as the CLI (same seed, same rings).
 
-Ratios: ``service_over_cli`` (target <= 1.1 for embedded and redis2) and ``speedup_2_over_1``
+Ratios: ``service_over_cli`` (target <= 1.1 for embedded and redis2; also against the CLI's compute
+time alone, ``service_over_cli_compute``, its metrics.json ``wall_time_s``) and ``speedup_2_over_1``
 (redis1_1core over redis2: one to two processes, target >= 1.8).
 
 Usage (on a quiet machine; Redis running; about 5 minutes at budget 20,000):
@@ -194,7 +195,8 @@ def run_job(service: Service, spec: dict[str, Any], timeout_s: float) -> dict[st
     with httpx.Client(base_url=service.url, headers={"Authorization": f"Bearer {KEY}"}, timeout=60) as client:
         t0 = time.perf_counter()
         res = client.post("/api/v1/jobs", json={"kind": "tube", "spec": spec})
-        res.raise_for_status()
+        if res.status_code != 202:
+            raise RuntimeError(f"POST /api/v1/jobs: {res.status_code} {res.text[:2000]}")
         job_id = res.json()["id"]
         while True:
             job = client.get(f"/api/v1/jobs/{job_id}").json()
@@ -280,6 +282,9 @@ def main() -> None:
         if reference is not None and mode != "cli":
             entry["same_rings_as_cli"] = run["rings"] == reference["rings"]
             entry["service_over_cli"] = round(run["wall_s"] / reference["wall_s"], 3)
+            # Against the CLI's own compute time (metrics.json wall_time_s: plan, solve, assembly),
+            # without its start-up (imports, the engine's cache, the spawn pool).
+            entry["service_over_cli_compute"] = round(run["wall_s"] / reference["engine_wall_s"], 3)
         out["runs"][mode] = entry
     if "redis1_1core" in runs and "redis2" in runs:
         out["speedup_2_over_1"] = round(runs["redis1_1core"]["wall_s"] / runs["redis2"]["wall_s"], 3)

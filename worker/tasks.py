@@ -17,7 +17,7 @@ from typing import Any, TypeVar
 
 from celery import Task, shared_task
 from celery.exceptions import Reject
-from celery.signals import task_received, worker_init, worker_process_init, worker_shutdown
+from celery.signals import task_received, worker_init, worker_process_init, worker_ready, worker_shutdown
 
 from app.config import get_settings
 from app.engine._process import set_parent_death_signal
@@ -45,7 +45,16 @@ def _start_liveness(sender: Any = None, **_: Any) -> None:
     _pool_processes = concurrency if isinstance(concurrency, int) and concurrency > 0 else None
     _liveness = WorkerLiveness(settings.store_url, str(getattr(sender, "hostname", None) or "worker"),
                                settings.worker_heartbeat_s, _pool_processes)  # fmt: skip
-    _liveness.start()
+
+
+@worker_ready.connect
+def _beat_once_the_pool_is_forked(**_: Any) -> None:
+    # The liveness thread opens SQLite connections; a pool process forked while one is open inherits
+    # SQLite's per-process lock and WAL-index state and may then read a stale snapshot for good (seen:
+    # a queued job that one pool process could never claim). Receipts of messages taken before this
+    # wait in memory and are written on the thread's first round.
+    if _liveness is not None:
+        _liveness.start()
 
 
 @task_received.connect
