@@ -14,6 +14,7 @@ from app.preflight import ResolvedJob, resolve
 from app.spec import (
     DEFAULT_MONTECARLO_N,
     DEFAULT_SOBOL_N,
+    DEFAULT_TUBE_BUDGET,
     PAPER_ALTITUDES_M,
     PAPER_PARAMETERS,
     CaseError,
@@ -51,7 +52,9 @@ def test_defaults_are_filled_once_and_every_kind_gets_its_own(ce5: dict[str, Any
     assert sobol.simulations == DEFAULT_SOBOL_N * (len(s.uncertainty) + 2) + 1
     tube = resolve("tube", s).settings
     assert isinstance(tube, TubeSettings)
-    assert tube.parameters == PAPER_PARAMETERS and (tube.population, tube.generations) == (200, 100)
+    # The paper's six parameters and altitudes, within the default budget (not the paper's 50-minute run).
+    assert tube.parameters == PAPER_PARAMETERS and tube.budget == DEFAULT_TUBE_BUDGET and tube.method == "moead"
+    assert tube.max_simulations <= DEFAULT_TUBE_BUDGET and tube.population < 200
     assert tube.altitudes_m == PAPER_ALTITUDES_M  # 9 km is below the lowest deployment, 10.5 km
 
 
