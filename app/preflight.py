@@ -262,25 +262,66 @@ def _calibrate(threads: int) -> float:
     return _CALIBRATION_DESCENTS / max(elapsed, 1e-9)
 
 
+_optimiser_lock = threading.Lock()
+_optimiser_s: list[float] = []
+
+
+def optimiser_s_per_evaluation() -> float:
+    """Seconds of MOEA/D's own work (pymoo's ask and tell, the archive) per objective evaluation.
+
+    A tube's optimiser costs about as much per evaluation as a descent does (about 1 ms against
+    1.2 ms), so an estimate from the descent rate alone would promise half the time. Measured once
+    per process (lazily, then cached): two lock-stepped subproblems of a cost-free linear map,
+    population 20 for 10 generations (440 evaluations, after a warm-up run).
+    """
+    with _optimiser_lock:
+        if not _optimiser_s:
+            _optimiser_s.append(_calibrate_optimiser())
+        return _optimiser_s[0]
+
+
+def _calibrate_optimiser() -> float:
+    from app.engine import MapParameter
+    from app.engine.reach import LinearMap, plan_tube, solve_subproblems
+
+    model = LinearMap(
+        ((1.0, 2.0, 0.5, 0.0, 1.0, 3.0), (0.0, 1.0, 2.0, 1.0, -1.0, 0.5)),
+        tuple(MapParameter(name, "u", 1.0) for name in "abcdef"),
+    )
+    job = {"altitudes_m": [1000.0], "parameters": list("abcdef"), "n": 0, "population": 20}
+    solve_subproblems(model, plan_tube(model, TubeSettings.from_job(model, {**job, "generations": 1}))[:2])
+    subs = plan_tube(model, TubeSettings.from_job(model, {**job, "generations": 10}))[:2]
+    start = time.perf_counter()
+    results = solve_subproblems(model, subs)
+    elapsed = time.perf_counter() - start
+    return elapsed / max(sum(r.evaluations for r in results), 1)
+
+
 def estimate(resolved: ResolvedJob, worker_processes: int | None = None) -> dict[str, Any]:
     """Cost of a resolved job before it is submitted: run size, budget and expected wall time.
 
     ``estimated_s`` = simulations / (rate x worker processes), where the rate is this process's
     measured descents per second with the cores one worker process gets (all cores shared evenly by
-    the worker processes, default one process per core).
+    the worker processes, default one process per core). A tube adds its optimiser's own work, the
+    planned evaluations x :func:`optimiser_s_per_evaluation`, shared by the processes too (one
+    lock-step part each).
     """
     cores = os.cpu_count() or 1
     processes = worker_processes or cores
     rate = descents_per_s(max(1, cores // processes))
+    seconds = resolved.simulations / rate
     out: dict[str, Any] = {
         "kind": resolved.kind.value,
         "simulations": resolved.simulations,
         "budget": resolved.budget,
-        "estimated_s": round(resolved.simulations / (rate * processes), 3),
         "rate_descents_per_s": round(rate, 2),
         "worker_processes": processes,
         "settings": resolved.settings.model_dump(mode="json"),
     }
     if isinstance(resolved.settings, TubeSettings):
+        per_evaluation = optimiser_s_per_evaluation()
+        seconds += resolved.settings.planned_evaluations * per_evaluation
         out["method"] = resolved.settings.method
+        out["optimiser_s_per_evaluation"] = round(per_evaluation, 6)
+    out["estimated_s"] = round(seconds / processes, 3)
     return out

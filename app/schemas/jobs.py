@@ -119,12 +119,20 @@ class EstimatePublic(BaseModel):
     kind: JobKind
     simulations: int = Field(description="Simulations the job runs at most (its resolved run size).")
     budget: int | None = Field(description="Most simulations the job may run (its own, or the server cap).")
-    estimated_s: float = Field(description="simulations / (rate x worker processes), seconds.")
+    estimated_s: float = Field(
+        description="simulations / (rate x worker processes), seconds; a tube adds its optimiser's work "
+        "(planned evaluations x optimiser_s_per_evaluation / worker processes)."
+    )
     rate_descents_per_s: float = Field(
         description="CE-5 descents per second of one worker process, measured once per API process."
     )
     worker_processes: int = Field(description="Worker processes the estimate assumes (TUBES_WORKER_CONCURRENCY).")
     method: str | None = Field(default=None, description="The tube's method (tube jobs only).")
+    optimiser_s_per_evaluation: float | None = Field(
+        default=None,
+        description="Seconds of the tube optimiser's own work per objective evaluation, measured once per API "
+        "process (tube jobs only).",
+    )
     settings: dict[str, Any] = Field(description="The job's resolved settings, every default filled in.")
 
 

@@ -186,9 +186,12 @@ def test_the_estimate_is_the_resolution_and_queues_nothing(client: TestClient, c
         assert est["simulations"] == est["settings"]["population"] * 2 * 8 + 2 and est["method"] == "moead"
     assert est["kind"] == kind and est["settings"]["kind"] == kind and est["budget"] == 2_000_000
     assert est["rate_descents_per_s"] > 0
-    assert est["estimated_s"] == pytest.approx(
-        est["simulations"] / (est["rate_descents_per_s"] * est["worker_processes"]), rel=0.01, abs=1e-3
-    )
+    seconds = est["simulations"] / est["rate_descents_per_s"]
+    if kind == "tube":  # the optimiser's own work per evaluation, measured on a cost-free map
+        assert 0 < est["optimiser_s_per_evaluation"] < 0.05
+        evaluations = est["settings"]["population"] * (est["settings"]["generations"] + 1) * 8
+        seconds += evaluations * est["optimiser_s_per_evaluation"]
+    assert est["estimated_s"] == pytest.approx(seconds / est["worker_processes"], rel=0.01, abs=1e-3)
     assert client.get("/api/v1/jobs").json()["count"] == 0
     bad = client.post("/api/v1/jobs/estimate", json={"kind": "montecarlo", "spec": {**ce5, "job": {"n": 0}}})
     assert ["body", "spec", "job", "n"] in locs(bad)
