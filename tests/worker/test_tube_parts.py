@@ -7,6 +7,7 @@ Real parts: the store on SQLite files, Redis, Celery workers and `tubes tube` as
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -151,6 +152,8 @@ def test_the_service_draws_the_cli_rings_in_one_part_per_process(
     assert done.job["simulations_used"] == cli_metrics["simulations"]
     store = JobStore(stack.store_url)
     workers = store.part_workers(done.job["id"])
+    # The worker's heartbeat carries the pool size it resolved from its command line's --concurrency.
+    assert store.live_worker_processes(12.0) == 2
     store.dispose()
     assert len(workers) == 2, workers  # 16 subproblems in two parts, not 16 tasks
     assert len(set(workers.values())) == 2, f"both pool processes should have taken a part: {workers}"
@@ -177,3 +180,20 @@ def test_a_cancel_is_seen_inside_a_part_within_seconds(make_stack: Any, ce5: dic
         assert nxt.job["status"] == "succeeded", (nxt.job, stack.logs())
         assert freed_s < 15, f"the cancelled part held the only pool process for {freed_s:.1f} s"
         assert client.get(f"/api/v1/jobs/{big_id}").json()["status"] == "cancelled"
+
+
+def test_pool_processes_share_the_cores_and_a_lone_step_takes_them_all() -> None:
+    import numba
+
+    from worker.context import all_cores, reset_context
+
+    cores = os.cpu_count() or 1
+    before = numba.get_num_threads()
+    try:
+        reset_context(2)  # what each of two pool processes runs at worker_process_init
+        assert numba.get_num_threads() == max(1, min(cores // 2, numba.config.NUMBA_NUM_THREADS))
+        with all_cores():  # the plan, the assembly's Monte Carlo check
+            assert numba.get_num_threads() == min(cores, numba.config.NUMBA_NUM_THREADS)
+        assert numba.get_num_threads() == max(1, min(cores // 2, numba.config.NUMBA_NUM_THREADS))
+    finally:
+        numba.set_num_threads(before)
