@@ -130,9 +130,10 @@ def test_a_running_job_finishes_across_a_broker_restart(
 def test_a_fanned_out_tube_finishes_across_a_broker_restart(
     own_redis: RedisServer, make_stack: Any, ce5: dict[str, Any]
 ) -> None:
-    # One worker slot: while it solves one part, the other seven wait in Redis and are lost with
-    # it, and so is the chord's counter. The store's part table brings all of them back.
-    stack: Stack = make_stack(None, own_redis.url, TUBES_REDISPATCH_QUEUED_AFTER_S="2")
+    # One worker slot and eight parts (TUBES_TUBE_PARTS; by default one part per worker process):
+    # while it solves one part, the other seven wait in Redis and are lost with it, and so is the
+    # chord's counter. The store's part table brings all of them back.
+    stack: Stack = make_stack(None, own_redis.url, TUBES_REDISPATCH_QUEUED_AFTER_S="2", TUBES_TUBE_PARTS="8")
     stack.start_worker(concurrency=1)
     stack.start_api()
     with stack.client() as client:
