@@ -65,7 +65,7 @@ def describe_default_tube(schema: dict[str, Any], cost: dict[str, Any]) -> None:
     for path in ("/api/v1/jobs", "/api/v1/jobs/estimate"):
         operation = schema.get("paths", {}).get(path, {}).get("post")
         if isinstance(operation, dict):
-            operation["description"] = operation.get("description", operation.get("summary", "")) + text
+            operation["description"] = str(operation.get("description") or operation.get("summary") or "") + text
 
 
 UNREADABLE_BODY = {
