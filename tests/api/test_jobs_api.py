@@ -175,7 +175,8 @@ def test_openapi_has_every_route_and_examples(client: TestClient) -> None:
     ):
         assert path in paths, path
     examples = paths["/api/v1/jobs"]["post"]["requestBody"]["content"]["application/json"]["examples"]
-    assert set(examples) == {"simulate", "montecarlo", "sensitivity", "tube"}
+    # One per kind, and the default tube (no job settings) with its cost in the summary.
+    assert set(examples) == {"simulate", "montecarlo", "sensitivity", "tube", "tube_default"}
     capsule = schema["components"]["schemas"]["Capsule"]["properties"]["mass_kg"]
     assert capsule["minimum"] == LIMITS["capsule.mass_kg"].low and "kg" in capsule["description"]
     assert client.get("/docs").status_code == 200
