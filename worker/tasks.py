@@ -26,11 +26,13 @@ from app.store import is_outage
 from worker import execution
 from worker.context import context, reset_context
 from worker.liveness import WorkerLiveness
+from worker.webhooks import WebhookSender
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
 _liveness: WorkerLiveness | None = None
 _pool_processes: int | None = None
+_webhooks: WebhookSender | None = None
 
 
 @worker_init.connect
@@ -45,16 +47,22 @@ def _start_liveness(sender: Any = None, **_: Any) -> None:
     _pool_processes = concurrency if isinstance(concurrency, int) and concurrency > 0 else None
     _liveness = WorkerLiveness(settings.store_url, str(getattr(sender, "hostname", None) or "worker"),
                                settings.worker_heartbeat_s, _pool_processes)  # fmt: skip
+    global _webhooks
+    # The outbox of webhook calls is sent from here too: off the request path, and without holding
+    # a pool process while a receiver is slow.
+    _webhooks = WebhookSender(settings)
 
 
 @worker_ready.connect
-def _beat_once_the_pool_is_forked(**_: Any) -> None:
-    # The liveness thread opens SQLite connections; a pool process forked while one is open inherits
-    # SQLite's per-process lock and WAL-index state and may then read a stale snapshot for good (seen:
-    # a queued job that one pool process could never claim). Receipts of messages taken before this
-    # wait in memory and are written on the thread's first round.
+def _start_threads_once_the_pool_is_forked(**_: Any) -> None:
+    # The liveness and webhook threads open SQLite connections; a pool process forked while one is
+    # open inherits SQLite's per-process lock and WAL-index state and may then read a stale snapshot
+    # for good (seen: a queued job that one pool process could never claim). Receipts of messages
+    # taken before this wait in memory and are written on the liveness thread's first round.
     if _liveness is not None:
         _liveness.start()
+    if _webhooks is not None:
+        _webhooks.start()
 
 
 @task_received.connect
@@ -72,6 +80,8 @@ def _note_receipt(request: Any = None, **_: Any) -> None:
 def _stop_liveness(**_: Any) -> None:
     if _liveness is not None:
         _liveness.stop()
+    if _webhooks is not None:
+        _webhooks.stop()
 
 
 def _hand_back_on_outage(run: Callable[[], T]) -> T:

@@ -16,6 +16,7 @@ from app.spec.case import (
     Deployment,
     IntegratorSettings,
     ModelSwitches,
+    ProfileAtmosphere,
     Stage,
     StandardAtmosphere,
     TimeTrigger,
@@ -45,6 +46,8 @@ from app.spec.jobs import (
     SobolSelection,
     Spec,
     TubeMethod,
+    Webhook,
+    WebhookEvent,
     example_jobs,
 )
 from app.spec.limits import CROSS_FIELD_RULES, LIMITS, Limit
@@ -83,6 +86,7 @@ __all__ = [
     "ModelSwitches",
     "MonteCarloSettings",
     "Problem",
+    "ProfileAtmosphere",
     "ResolvedModel",
     "SensitivitySettings",
     "SimulateSettings",
@@ -97,6 +101,8 @@ __all__ = [
     "UncertainDef",
     "UncertainName",
     "UncertainParameter",
+    "Webhook",
+    "WebhookEvent",
     "Wind",
     "altitude_window_m",
     "box_problems",

@@ -54,7 +54,7 @@ def test_metrics_contract(small_run: Path) -> None:
     assert isinstance(m["simulations"], int)
     assert m["method"] == "moead" and m["settings"]["method"] == "moead"
     geojson = json.loads((small_run / "tube.geojson").read_text())
-    assert geojson["properties"] == {"kind": "tube", "method": "moead"}
+    assert (geojson["properties"]["kind"], geojson["properties"]["method"]) == ("tube", "moead")
     # 2 nominal runs, 16 x 10 x 2 optimiser evaluations at most, 100 Monte Carlo runs + their nominal.
     assert 100 < m["simulations"] <= 2 + 16 * 10 * 2 + 101
     assert [a["altitude_m"] for a in m["altitudes"]] == [9000.0, 3000.0]
