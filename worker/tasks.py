@@ -17,7 +17,7 @@ from typing import Any, TypeVar
 
 from celery import Task, shared_task
 from celery.exceptions import Reject
-from celery.signals import task_received, worker_init, worker_process_init, worker_shutdown
+from celery.signals import task_received, worker_init, worker_process_init, worker_ready, worker_shutdown
 
 from app.config import get_settings
 from app.engine._process import set_parent_death_signal
@@ -31,22 +31,38 @@ from worker.webhooks import WebhookSender
 log = logging.getLogger(__name__)
 T = TypeVar("T")
 _liveness: WorkerLiveness | None = None
+_pool_processes: int | None = None
 _webhooks: WebhookSender | None = None
 
 
 @worker_init.connect
 def _start_liveness(sender: Any = None, **_: Any) -> None:
     # In the main process, before the pool starts: the first message may come right after.
-    global _liveness
+    global _liveness, _pool_processes
     settings = get_settings()
+    # The pool size as the worker resolved it (--concurrency, TUBES_WORKER_CONCURRENCY or the cores);
+    # app.conf does not hold a command-line --concurrency. The pool processes fork from here and
+    # inherit it (their numba threads), and the heartbeat publishes it (a tube's part count).
+    concurrency = getattr(sender, "concurrency", None)
+    _pool_processes = concurrency if isinstance(concurrency, int) and concurrency > 0 else None
     _liveness = WorkerLiveness(settings.store_url, str(getattr(sender, "hostname", None) or "worker"),
-                               settings.worker_heartbeat_s)  # fmt: skip
-    _liveness.start()
+                               settings.worker_heartbeat_s, _pool_processes)  # fmt: skip
     global _webhooks
     # The outbox of webhook calls is sent from here too: off the request path, and without holding
     # a pool process while a receiver is slow.
     _webhooks = WebhookSender(settings)
-    _webhooks.start()
+
+
+@worker_ready.connect
+def _start_threads_once_the_pool_is_forked(**_: Any) -> None:
+    # The liveness and webhook threads open SQLite connections; a pool process forked while one is
+    # open inherits SQLite's per-process lock and WAL-index state and may then read a stale snapshot
+    # for good (seen: a queued job that one pool process could never claim). Receipts of messages
+    # taken before this wait in memory and are written on the liveness thread's first round.
+    if _liveness is not None:
+        _liveness.start()
+    if _webhooks is not None:
+        _webhooks.start()
 
 
 @task_received.connect
@@ -85,7 +101,7 @@ def _fresh_process(**_: Any) -> None:
     # A pool process must not outlive its worker: an orphan would go on computing a job whose
     # heartbeat the sweeper is about to declare dead (and hand to another worker).
     set_parent_death_signal(signal.SIGKILL)
-    reset_context(current_app.conf.worker_concurrency)
+    reset_context(_pool_processes or current_app.conf.worker_concurrency)
 
 
 @shared_task(name=TASK_RUN_JOB, bind=True)

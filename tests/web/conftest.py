@@ -76,7 +76,6 @@ def _serve(
         "TUBES_API_KEYS": API_KEY,
         "TUBES_TILE_URL": "",  # no basemap: every request must stay on 127.0.0.1
         "TUBES_SWEEP_INTERVAL_S": "0",  # jobs seeded as "running" must stay running
-        "TUBES_TUBE_PART_SIZE": "8",  # a small tube in a few tasks, not dozens
     }
     env.pop("REDIS_URL", None)
     env.update(extra)

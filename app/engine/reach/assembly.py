@@ -13,6 +13,7 @@ import numpy as np
 
 from app.engine.case import Case
 from app.engine.day import day_properties, with_crossing_utc, with_day
+from app.engine.geo import feature_collection
 from app.engine.live.outputs import LiveOutputs, live_outputs
 from app.engine.reach.model import DescentModel, FloatArray, Progress, _nominal_track, _to_lonlat
 from app.engine.reach.settings import TubeSettings
@@ -134,8 +135,9 @@ class TubeResult:
         """The ``metrics.json`` document."""
         s = self.settings
         doc = {
-            "method": "MOEA/D (pymoo, Tchebycheff), 8 quadrant subproblems per altitude, rings from the "
-            "union archive of all subproblems; Monte Carlo target shooting for comparison",
+            "method": s.method,
+            "method_description": "MOEA/D (pymoo, Tchebycheff), 8 quadrant subproblems per altitude, rings from "
+            "the union archive of all subproblems; Monte Carlo target shooting for comparison",
             "simulations": int(self.simulations.get("total", 0)),
             "simulations_breakdown": dict(self.simulations),
             "evaluations": self.evaluations,
@@ -243,7 +245,7 @@ class TubeResult:
         )
         if self.live is not None:
             features.extend(self.live.features(lambda e, n: _to_lonlat(case, e, n)))
-        return with_day(case, {"type": "FeatureCollection", "features": features})
+        return with_day(case, feature_collection(features, {"kind": "tube", "method": self.settings.method}))
 
 
 def _montecarlo(case: DescentModel, settings: TubeSettings, progress: Progress | None) -> MonteCarloResult | None:
