@@ -93,6 +93,10 @@ def deliver(store: JobStore, settings: Settings, delivery: DeliveryRecord) -> st
     return "pending"
 
 
+#: Longest wait between two polls of the outbox after failures, s.
+MAX_BACKOFF_S = 15.0
+
+
 class WebhookSender:
     """The thread of a worker's main process that sends due deliveries (poll every ``interval_s``)."""
 
@@ -110,18 +114,26 @@ class WebhookSender:
 
     def _loop(self) -> None:
         lease_s = self.settings.webhook_timeout_s + 30.0
+        failures = 0
         while not self._stop.is_set():
             try:
                 for delivery in self.store.take_deliveries(lease_s=lease_s):
                     outcome = deliver(self.store, self.settings, delivery)
                     log.info("webhook %s of job %s (%s, attempt %d): %s", delivery.id, delivery.job_id,
                              delivery.event, delivery.attempts, outcome)  # fmt: skip
+                if failures:
+                    log.info("webhooks: the job store answers again")
+                failures = 0
             except Exception as exc:
-                if is_outage(exc):
-                    log.warning("webhooks: job store unavailable (%s)", type(exc).__name__)
-                else:
-                    log.exception("webhook delivery failed")
-            self._stop.wait(self.interval_s)
+                # Said once, then retried with back-off: a store that is down (or whose schema the API
+                # has not created yet) must not flood the worker's log with a traceback twice a second.
+                if failures == 0:
+                    if is_outage(exc):
+                        log.warning("webhooks: job store unavailable (%s); retrying", type(exc).__name__)
+                    else:
+                        log.exception("webhook delivery failed; retrying with back-off")
+                failures += 1
+            self._stop.wait(min(MAX_BACKOFF_S, self.interval_s * 2 ** min(failures, 8)))
 
     def stop(self) -> None:
         self._stop.set()

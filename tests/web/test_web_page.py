@@ -63,7 +63,8 @@ def test_page_draws_a_ring_per_altitude_with_no_foreign_request(
     assert pg.locator(".graticule-label").count() >= 2
     assert pg.locator(".tubes-legend .legend-ring").count() == len(rings)
     kinds = pg.eval_on_selector_all(".tubes-legend .legend-line", "ds => ds.map(d => d.dataset.kind)")
-    assert set(kinds) == {"slider", "track", "landing", "cloud"}
+    # A tube's result has probability regions from its Monte Carlo cloud (issue 14): one legend row.
+    assert set(kinds) == {"slider", "track", "landing", "cloud", "probability"}
     assert pg.locator("path.tube-nominal").count() == 1
     assert pg.locator("path.tube-landing").count() == 1
     # Each ring is drawn in its own altitude colour.
@@ -174,7 +175,9 @@ def test_downloads_give_the_result_as_geojson_and_kml(
         pg.click("#download-czml")
     czml = json.loads(Path(info.value.path()).read_text())
     assert czml[0]["id"] == "document"
-    assert sum(1 for p in czml if "polygon" in p) == len(rings_of(seeded.result))
+    ring_packets = {p["id"].rsplit("-", 1)[0] if p["id"].count("-") > 1 else p["id"] for p in czml
+                    if "polygon" in p and p["id"].startswith("ring-")}  # fmt: skip
+    assert len(ring_packets) == len(rings_of(seeded.result))
     with pg.expect_download() as info:
         pg.click("#open-maphtml")
     assert "<html" in Path(info.value.path()).read_text().lower()

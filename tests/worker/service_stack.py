@@ -133,7 +133,7 @@ class Stack:
         ]  # fmt: skip
         proc = self._spawn(args, f"worker-{label}-{len(self.procs)}.log", {**self.env(), **env} if env else None)
         deadline = time.monotonic() + timeout_s
-        while " ready." not in proc.log():
+        while " ready." not in proc.log(tail=10**9):
             if not proc.alive():
                 pytest.fail(f"worker exited with {proc.popen.returncode}:\n{proc.log()}")
             if time.monotonic() > deadline:

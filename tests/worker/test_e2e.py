@@ -154,7 +154,8 @@ def test_tube_fans_out_over_the_workers(make_stack: Any, redis_url: str, ce5: di
         assert done.job["simulations_used"] > 8 * 10
         fc = client.get(f"/api/v1/jobs/{job_id}/result").json()
         counts = check_feature_collection(fc, *origin(ce5))
-        assert counts["Polygon"] == 1
+        rings = [f for f in fc["features"] if f["properties"].get("kind") == "ring"]
+        assert len(rings) == 1 and counts["Polygon"] >= 1  # the ring, then the probability regions
         RESULT_MODELS["tube"].model_validate(fc)  # the documented model (OpenAPI) holds a real tube
         metrics = client.get(f"/api/v1/jobs/{job_id}/metrics").json()["metrics"]
         assert [m["altitude_m"] for m in metrics["altitudes"]] == [3000]
