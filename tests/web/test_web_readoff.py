@@ -29,14 +29,15 @@ def open_job(pg: Any, server: LiveServer, job_id: str) -> None:
 
 
 # The view keeps moving for a while after "Showing job": fitBounds animates, and a loaded machine
-# renders those frames late. A pixel worked out mid-animation points elsewhere a frame later, so every
-# read-off test first waits for a view that stays the same (centre, zoom, container size) over a
-# dozen frames with no zoom or pan animation running.
+# renders those frames late; the panel may still be sliding, which moves the map's container under
+# Leaflet without it knowing. A pixel worked out meanwhile points elsewhere a frame later, so every
+# read-off test first waits for a view that stays the same (centre, zoom, the container's place and
+# size on the page) over a dozen frames with no zoom or pan animation running.
 _STILL_JS = """() => new Promise((resolve) => {
   const m = TubesApp.state.map; let last = "", same = 0;
   const tick = () => {
-    const c = m.getCenter(), s = m.getSize();
-    const key = [c.lat, c.lng, m.getZoom(), s.x, s.y].join(",");
+    const c = m.getCenter(), r = m.getContainer().getBoundingClientRect();
+    const key = [c.lat, c.lng, m.getZoom(), r.left, r.top, r.width, r.height].join(",");
     const moving = m._animatingZoom || (m._panAnim && m._panAnim._inProgress);
     if (key === last && !moving) { same += 1; } else { same = 0; last = key; }
     if (same >= 12) { resolve(true); } else { requestAnimationFrame(tick); }
