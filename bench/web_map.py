@@ -26,6 +26,7 @@ import sys
 import tempfile
 import time
 import urllib.request
+import uuid
 from pathlib import Path
 from typing import Any
 
@@ -133,8 +134,8 @@ def main() -> None:
                 )
                 block_network(context, PageRecord())
                 pg = context.new_page()
-                for run in range(args.runs):
-                    job_id = f"bench-{run}-{time.time_ns()}"
+                for _run in range(args.runs):
+                    job_id = str(uuid.uuid4())  # the API answers 404 for ids that are not UUIDs
                     store.create_job(job_id, "tube", {"name": "ce5"})
                     store.claim(job_id, "bench", stale_after_s=3600, max_attempts=3)
                     pg.goto("about:blank")
