@@ -106,7 +106,11 @@ def test_a_refused_file_and_a_time_without_zone_are_shown_at_their_fields(
     posts: list[str] = []
     pg.on("request", lambda r: posts.append(r.url) if r.method == "POST" else None)
     pg.click("#submit-job")
-    pg.wait_for_selector("#submit-problems:not([hidden])")
+    # Wait for this submit's problems, not just a visible box (an earlier message may show already).
+    pg.wait_for_function(
+        "(() => { const b = document.getElementById('submit-problems');"
+        " return !b.hidden && b.textContent.includes('spec.deployment.altitude_m'); })()"
+    )
     assert not [u for u in posts if u.endswith("/api/v1/jobs")], "nothing is submitted"
     problems = pg.inner_text("#submit-problems")
     assert "spec.deployment.utc" in problems and "spec.deployment.altitude_m" in problems

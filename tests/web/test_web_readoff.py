@@ -123,6 +123,12 @@ def test_click_copies_the_point_and_says_which_rings_hold_it(
     pg = context.new_page()
     try:
         open_job(pg, live_server, seeded.finished)
+        # The clipboard is the browser's, shared with every earlier test's page, and writeText needs
+        # the document focused: without this, a page opened after others kept focus elsewhere, the
+        # copy fell back to execCommand, and the test read an earlier test's point (deterministic in
+        # the full suite, never alone).
+        pg.bring_to_front()
+        pg.evaluate("navigator.clipboard.writeText('nothing copied yet')")
         for toggle in ("#toggle-slider", "#toggle-nominal", "#toggle-landing"):
             pg.uncheck(toggle)
         ground = min(rings(seeded.result), key=lambda f: f["properties"]["altitude_m"])
