@@ -19,3 +19,16 @@ def age_heartbeat(store: JobStore, job_id: str, seconds: float) -> None:
     with store.engine.begin() as conn:
         aged = utcnow() - timedelta(seconds=seconds)
         conn.execute(update(JobRow).where(JobRow.id == job_id).values(heartbeat_at=aged))
+
+
+#: A tracked state of the CE-5 capsule under its main canopy at 5 km (spec.state, issue 14).
+TRACKED_STATE = {
+    "time_s": 150.0,
+    "latitude_deg": 42.08,
+    "longitude_deg": 111.55,
+    "altitude_m": 5000.0,
+    "velocity_enu_mps": [8.0, 3.0, -9.5],
+    "stage": "main",
+    "time_in_stage_s": 130.0,
+    "half_widths": {"position_m": 50.0, "velocity_mps": 1.0},
+}

@@ -6,21 +6,11 @@ import copy
 from typing import Any
 
 import pytest
-from api_support import AUTH
+from api_support import AUTH, TRACKED_STATE
 from fastapi.testclient import TestClient
 
 SQUARE = [[111.60, 42.00], [111.62, 42.00], [111.62, 42.02], [111.60, 42.02], [111.60, 42.00]]
 BOWTIE = [[111.60, 42.00], [111.62, 42.02], [111.62, 42.00], [111.60, 42.02], [111.60, 42.00]]
-STATE = {
-    "time_s": 150.0,
-    "latitude_deg": 42.08,
-    "longitude_deg": 111.55,
-    "altitude_m": 5000.0,
-    "velocity_enu_mps": [8.0, 3.0, -9.5],
-    "stage": "main",
-    "time_in_stage_s": 130.0,
-    "half_widths": {"position_m": 50.0, "velocity_mps": 1.0},
-}
 
 
 def zone(name: str, ring: list[list[float]]) -> dict[str, Any]:
@@ -58,7 +48,7 @@ def test_a_self_intersecting_zone_is_named(client: TestClient, ce5: dict[str, An
     ],
 )
 def test_bad_states_are_named(client: TestClient, ce5: dict[str, Any], change: dict[str, Any], loc: list[Any]) -> None:
-    res = client.post("/api/v1/jobs", json=body(ce5, state={**STATE, **change}), headers=AUTH)
+    res = client.post("/api/v1/jobs", json=body(ce5, state={**TRACKED_STATE, **change}), headers=AUTH)
     assert ["body", "spec", *loc] in locs(res)
     assert client.get("/api/v1/jobs").json()["count"] == 0
 
@@ -66,11 +56,11 @@ def test_bad_states_are_named(client: TestClient, ce5: dict[str, Any], change: d
 def test_a_tube_from_a_state_with_zones_is_resolved_once(client: TestClient, ce5: dict[str, Any]) -> None:
     zones = {"type": "FeatureCollection", "features": [zone("village", SQUARE)]}
     job = {"population": 10, "generations": 2, "n": 100, "zones": zones}
-    est = client.post("/api/v1/jobs/estimate", json=body(ce5, state=STATE, job=job), headers=AUTH)
+    est = client.post("/api/v1/jobs/estimate", json=body(ce5, state=TRACKED_STATE, job=job), headers=AUTH)
     assert est.status_code == 200, est.text
     settings = est.json()["settings"]
     assert settings["altitudes_m"] == [3000.0, 1000.0]  # below the state only
     assert "state_east_m" in settings["parameters"] and "deployment_altitude_m" not in settings["parameters"]
     assert settings["zones"]["features"][0]["properties"]["name"] == "village"
-    res = client.post("/api/v1/jobs", json=body(ce5, state=STATE, job=job), headers=AUTH)
+    res = client.post("/api/v1/jobs", json=body(ce5, state=TRACKED_STATE, job=job), headers=AUTH)
     assert res.status_code == 202, res.text

@@ -4,19 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from api_support import AUTH
+from api_support import AUTH, TRACKED_STATE
 from fastapi.testclient import TestClient
-
-STATE = {
-    "time_s": 150.0,
-    "latitude_deg": 42.08,
-    "longitude_deg": 111.55,
-    "altitude_m": 5000.0,
-    "velocity_enu_mps": [8.0, 3.0, -9.5],
-    "stage": "main",
-    "time_in_stage_s": 130.0,
-    "half_widths": {"position_m": 50.0, "velocity_mps": 1.0},
-}
 
 
 def test_states_start_re_predictions_and_a_newer_one_supersedes(client: TestClient, ce5: dict[str, Any]) -> None:
@@ -25,9 +14,9 @@ def test_states_start_re_predictions_and_a_newer_one_supersedes(client: TestClie
     assert res.status_code == 201, res.text
     track_id = res.json()["id"]
     assert res.headers["location"] == f"/api/v1/tracks/{track_id}"
-    first = client.post(f"/api/v1/tracks/{track_id}/states", json={"state": STATE}, headers=AUTH)
+    first = client.post(f"/api/v1/tracks/{track_id}/states", json={"state": TRACKED_STATE}, headers=AUTH)
     assert first.status_code == 202, first.text
-    lower = {**STATE, "time_s": 300.0, "time_in_stage_s": 280.0, "altitude_m": 3500.0}
+    lower = {**TRACKED_STATE, "time_s": 300.0, "time_in_stage_s": 280.0, "altitude_m": 3500.0}
     second = client.post(f"/api/v1/tracks/{track_id}/states", json={"state": lower}, headers=AUTH)
     assert second.status_code == 202, second.text
     assert second.json()["superseded"] == [first.json()["job"]]
@@ -43,10 +32,12 @@ def test_states_start_re_predictions_and_a_newer_one_supersedes(client: TestClie
 
 def test_bad_states_and_unknown_tracks(client: TestClient, ce5: dict[str, Any]) -> None:
     track_id = client.post("/api/v1/tracks", json={"spec": ce5}, headers=AUTH).json()["id"]
-    bad = client.post(f"/api/v1/tracks/{track_id}/states", json={"state": {**STATE, "stage": "x"}}, headers=AUTH)
+    bad = client.post(
+        f"/api/v1/tracks/{track_id}/states", json={"state": {**TRACKED_STATE, "stage": "x"}}, headers=AUTH
+    )
     assert bad.status_code == 422 and ["body", "state", "stage"] in [d["loc"] for d in bad.json()["detail"]]
     short = client.post(
-        f"/api/v1/tracks/{track_id}/states", json={"state": {**STATE, "velocity_enu_mps": [1]}}, headers=AUTH
+        f"/api/v1/tracks/{track_id}/states", json={"state": {**TRACKED_STATE, "velocity_enu_mps": [1]}}, headers=AUTH
     )
     assert short.status_code == 422 and ["body", "state", "velocity_enu_mps"] in [
         d["loc"] for d in short.json()["detail"]
@@ -54,9 +45,11 @@ def test_bad_states_and_unknown_tracks(client: TestClient, ce5: dict[str, Any]) 
     assert client.get("/api/v1/tracks/nope").status_code == 404
     assert (
         client.post(
-            "/api/v1/tracks/00000000-0000-0000-0000-000000000000/states", json={"state": STATE}, headers=AUTH
+            "/api/v1/tracks/00000000-0000-0000-0000-000000000000/states", json={"state": TRACKED_STATE}, headers=AUTH
         ).status_code
         == 404
     )
-    assert client.post("/api/v1/tracks", json={"spec": {**ce5, "state": STATE}}, headers=AUTH).status_code == 422
+    assert (
+        client.post("/api/v1/tracks", json={"spec": {**ce5, "state": TRACKED_STATE}}, headers=AUTH).status_code == 422
+    )
     assert client.post("/api/v1/tracks", json={"spec": ce5}).status_code == 401

@@ -8,6 +8,7 @@
  */
 
 import { state } from "./state.js";
+import { openRing, toLatLngs } from "./geo.js";
 import { $, el, escapeHtml } from "./util.js";
 
 var MAX_ZONES = 1000;  // the spec's limit (app/spec): more is refused there anyway
@@ -63,7 +64,7 @@ function redraw() {
   if (preview) state.map.removeLayer(preview);
   preview = L.layerGroup(zones.map(function (z) {
     var polys = z.geometry.type === "Polygon" ? [z.geometry.coordinates] : z.geometry.coordinates;
-    var latlngs = polys.map(function (poly) { return poly.map(function (r) { return r.slice(0, -1).map(function (q) { return [q[1], q[0]]; }); }); });
+    var latlngs = polys.map(function (poly) { return poly.map(function (r) { return toLatLngs(openRing(r)); }); });
     return L.polygon(latlngs, { color: "#7a1fa2", weight: 2, dashArray: "5 4", fillOpacity: 0.05, className: "zone-input" })
       .bindTooltip("Zone to check: " + escapeHtml(z.name));
   })).addTo(state.map);

@@ -11,6 +11,7 @@
 import { state, say } from "./state.js";
 import { API, reason, request } from "./api.js";
 import { showResult } from "./layers.js";
+import { openRing, toLatLngs } from "./geo.js";
 import { $, fmtAlt } from "./util.js";
 
 var TRACK_POLL_MS = 1500;
@@ -41,7 +42,7 @@ function fade(fc) {
     var p = f.properties || {}, g = f.geometry || {};
     if (p.kind !== "ring" || (g.type !== "Polygon" && g.type !== "MultiPolygon")) return;
     var polys = g.type === "Polygon" ? [g.coordinates] : g.coordinates;
-    var latlngs = polys.map(function (poly) { return poly.map(function (r) { return r.map(function (q) { return [q[1], q[0]]; }); }); });
+    var latlngs = polys.map(function (poly) { return poly.map(function (r) { return toLatLngs(openRing(r)); }); });
     follow.faded.addLayer(L.polygon(g.type === "Polygon" ? latlngs[0] : latlngs, {
       color: "#7d8a96", weight: 1, opacity: 0.55, fill: false, dashArray: "3 3", interactive: false, className: "tube-faded",
     }));

@@ -39,7 +39,6 @@ FloatArray = NDArray[np.float64]
 #: Operator constants of pymoo's SBX(prob=1.0, eta) and PM(eta) as this package builds them.
 SBX_PROB = 1.0
 SBX_PROB_VAR = 0.5
-SBX_PROB_EXCH = 1.0
 SBX_PROB_BIN = 0.5
 SBX_EPS = 1.0e-14
 PM_PROB = 0.9
@@ -147,67 +146,56 @@ class MoeadLoop:
             parents = rng.choice(self.neighbors[k], 2, replace=False)
         else:
             parents = rng.permutation(self.pop_size)[:2]
-        X = self.X[parents][:, None, :]  # (parents, matings = 1, n_var), as pymoo's Crossover.do
-        Q = self._sbx(X)
-        children = self._pm(Q.reshape(-1, self.n_var))
+        children = self._pm(self._sbx(self.X[parents]))
         # pymoo keeps the first child, then picks "one of" that population of one.
         rng.choice(np.empty(1, dtype=object))
         return children[0]
 
     def _sbx(self, X: FloatArray) -> FloatArray:
+        """SBX of the two parents X (2, n_var): both children, (2, n_var)."""
         rng, xl, xu = self.rng, self.xl, self.xu
         if not rng.random(1)[0] < SBX_PROB:  # pymoo draws for "crossover or not" even at prob 1
             return X.copy()
-        eta = np.full((1, 1), self.sbx_eta)
-        prob_bin = np.full((1, 1), SBX_PROB_BIN)
-        exch = rng.random((1, 1))
-        prob_bin[exch > SBX_PROB_EXCH] = 0.0
-        cross = rng.random((1, self.n_var)) < SBX_PROB_VAR
+        rng.random((1, 1))  # the exchange draw: at prob_exch = 1 it never turns the exchange off
+        cross = rng.random(self.n_var) < SBX_PROB_VAR
         cross[np.abs(X[0] - X[1]) <= SBX_EPS] = False
-        cross[:, xl == xu] = False
-        p1, p2 = X[0][cross], X[1][cross]
+        cross[xl == xu] = False
+        p1, p2 = X[0, cross], X[1, cross]
         sm = p1 < p2
         y1, y2 = np.where(sm, p1, p2), np.where(sm, p2, p1)
-        _xl = np.repeat(xl[None, :], 1, axis=0)[cross]
-        _xu = np.repeat(xu[None, :], 1, axis=0)[cross]
-        eta_c = eta.repeat(self.n_var, axis=1)[cross]
-        pbin = prob_bin.repeat(self.n_var, axis=1)[cross]
-        rand = rng.random(len(eta_c))
+        _xl, _xu = xl[cross], xu[cross]
+        eta = np.full(len(p1), self.sbx_eta)
+        rand = rng.random(len(p1))
 
         def betaq_of(beta: FloatArray) -> FloatArray:
-            alpha = 2.0 - np.power(beta, -(eta_c + 1.0))
+            alpha = 2.0 - np.power(beta, -(eta + 1.0))
             mask, mask_not = (rand <= (1.0 / alpha)), (rand > (1.0 / alpha))
             betaq = np.zeros(mask.shape)
             with np.errstate(invalid="ignore", divide="ignore"):
-                betaq[mask] = np.power((rand * alpha), (1.0 / (eta_c + 1.0)))[mask]
-                betaq[mask_not] = np.power((1.0 / (2.0 - rand * alpha)), (1.0 / (eta_c + 1.0)))[mask_not]
+                betaq[mask] = np.power((rand * alpha), (1.0 / (eta + 1.0)))[mask]
+                betaq[mask_not] = np.power((1.0 / (2.0 - rand * alpha)), (1.0 / (eta + 1.0)))[mask_not]
             return betaq
 
         delta = y2 - y1
         c1 = 0.5 * ((y1 + y2) - betaq_of(1.0 + (2.0 * (y1 - _xl) / delta)) * delta)
         c2 = 0.5 * ((y1 + y2) + betaq_of(1.0 + (2.0 * (_xu - y2) / delta)) * delta)
         child1, child2 = np.where(sm, c1, c2), np.where(sm, c2, c1)
-        b = np.bitwise_xor(rng.random(len(pbin)) < pbin, X[0, cross] > X[1, cross])
-        child1, child2 = np.where(b, (child2, child1), (child1, child2))
+        b = np.bitwise_xor(rng.random(len(p1)) < SBX_PROB_BIN, p1 > p2)
         Q = np.copy(X)
-        Q[0, cross] = child1
-        Q[1, cross] = child2
-        Q[0] = _clamp(Q[0], xl, xu)
-        Q[1] = _clamp(Q[1], xl, xu)
-        return Q
+        Q[0, cross] = np.where(b, child2, child1)
+        Q[1, cross] = np.where(b, child1, child2)
+        return _clamp(Q, xl, xu)
 
     def _pm(self, X: FloatArray) -> FloatArray:
+        """Polynomial mutation of the children X (n, n_var), as pymoo's PM(prob=0.9) applies it."""
         rng, xl, xu = self.rng, self.xl, self.xu
         n = len(X)
-        eta_all = np.full(n, self.pm_eta)
-        prob = np.ones(n) * np.full(n, self.pm_prob_var)
-        mut = rng.random((n, self.n_var)) < prob[:, None]
+        mut = rng.random((n, self.n_var)) < self.pm_prob_var
         mut[:, xl == xu] = False
-        Xp = X.copy()
-        _xl = np.repeat(xl[None, :], n, axis=0)[mut]
-        _xu = np.repeat(xu[None, :], n, axis=0)[mut]
+        _xl = np.broadcast_to(xl, X.shape)[mut]
+        _xu = np.broadcast_to(xu, X.shape)[mut]
         x = X[mut]
-        eta = np.tile(eta_all[:, None], (1, self.n_var))[mut]
+        eta = np.full(len(x), self.pm_eta)
         delta1 = (x - _xl) / (_xu - _xl)
         delta2 = (_xu - x) / (_xu - _xl)
         mut_pow = 1.0 / (eta + 1.0)
@@ -224,11 +212,8 @@ class MoeadLoop:
             val = 2.0 * (1.0 - rand) + 2.0 * (rand - 0.5) * (np.power(xy, (eta + 1.0)))
             d = 1.0 - (np.power(val, mut_pow))
             deltaq[mask_not] = d[mask_not]
-        y = x + deltaq * (_xu - _xl)
-        y[y < _xl] = _xl[y < _xl]
-        y[y > _xu] = _xu[y > _xu]
-        Xp[mut] = y
-        Xp = _clamp(Xp, xl, xu)
+        Xp = X.copy()
+        Xp[mut] = _clamp(x + deltaq * (_xu - _xl), _xl, _xu)
         # Which children are mutated at all (drawn after the mutation itself, as pymoo does).
         keep = rng.random(size=n) <= PM_PROB
         out = X.copy()
