@@ -1,0 +1,304 @@
+"""The ``faces`` method: the reachable set at every altitude traced from the images of the box's 2-faces.
+
+Why the 2-faces (docs/tube.md, "The faces method", has the argument in full): the decision box B is
+mapped smoothly to the plane at each altitude, F_H: B -> R^2. A point y of F_H(B) has a fibre
+F_H^-1(y) in B; where F_H has full rank on the open k-faces of B with k >= 3 the fibre is a manifold of
+dimension k - 2 whose ends lie on lower faces, so following it down reaches a 2-face: every point of
+the image is the image of a point of the 2-skeleton. For a linear map this is exact (a vertex of the
+polytope {u in B : A u = y} has at least d - 2 active bounds), and the boundary of the image is the
+image of edges and of fold curves inside 2-faces. The method therefore
+
+1. meshes every 2-face with square cells (:class:`app.engine.reach.facemesh.FaceMesh`, 3 x 3 nodes
+   per face to start) and simulates every node once (each simulation crosses every job altitude);
+2. traces the region at each altitude as the union of the faces' images (:func:`app.engine.region.mesh_region`);
+3. refines where the boundary is uncertain, in rounds of one ``simulate_batch``: a leaf cell whose
+   image comes within its own size (plus its error) of the region's boundary at some altitude, and
+   whose error estimate exceeds ``tolerance_m``, is split into four. The error of a split cell's
+   children is a quarter of the largest distance between a new node's crossing and the straight-line
+   (bilinear) prediction from the parent's corners (a chord's sagitta falls with the square of its
+   length), measured over every altitude. Cells are split largest error first until the budget is
+   spent or nothing is left above the tolerance;
+4. checks the 2-skeleton argument with random points inside the box: their distance outside the
+   region is reported (``interior_check`` in metrics.json), not hidden.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from app.engine.reach.facemesh import FaceMesh
+from app.engine.reach.model import DescentModel, FloatArray, Progress, _simulate
+from app.engine.region import MeshView, RegionTube, traced_region
+
+#: Cells per side of every face at the start: 2 (3 x 3 nodes) sees every face's middle once, so a face
+#: whose image folds is caught before refinement starts.
+BASE_CELLS = 2
+#: Most refinement rounds (each one batch); the lattice allows 12 splits below the base cell.
+MAX_ROUNDS = 24
+
+
+def base_nodes(d: int, base_cells: int = BASE_CELLS) -> int:
+    """Nodes of the base mesh of a d-box: vertices, edge nodes and face nodes of the 2-skeleton."""
+    inner = base_cells - 1
+    return sum(math.comb(d, k) * 2 ** (d - k) * inner**k for k in range(3))
+
+
+@dataclass
+class FacesRun:
+    """The refined mesh and every node's crossings.
+
+    Attributes
+    ----------
+    mesh : FaceMesh
+    altitudes_m : tuple of float
+        Job altitudes, the columns of ``east_m`` / ``north_m``.
+    east_m, north_m : (N, A) arrays
+        Crossing of node k at altitude a, metres (NaN: the run failed or did not cross).
+    rounds : list of dict
+        Per round: cells split, nodes simulated, largest error left (metres).
+    converged : bool
+        True when no cell near the boundary is left with an error above the tolerance.
+    max_error_m : float
+        Largest error estimate of a cell near the boundary when refinement stopped, metres.
+    """
+
+    mesh: FaceMesh
+    altitudes_m: tuple[float, ...]
+    east_m: FloatArray
+    north_m: FloatArray
+    rounds: list[dict[str, Any]] = field(default_factory=list)
+    converged: bool = False
+    max_error_m: float = math.inf
+
+
+def _to_u(mesh: FaceMesh, start: int, columns: Sequence[int], hw: FloatArray, n_parameters: int) -> FloatArray:
+    z = mesh.unit_coordinates(start)
+    U = np.zeros((len(z), n_parameters))
+    U[:, list(columns)] = z * hw
+    return U
+
+
+def _cell_distance(region: Any, quads_xy: FloatArray) -> FloatArray:
+    """Distance from each mapped cell (its corner quadrilateral) to the region's boundary, metres.
+
+    0 where the boundary crosses the cell; ``inf`` for a cell with no finite corner. A cell with some
+    failed corners is put at distance 0: it borders the failed runs, whose edge refinement locates.
+    """
+    import shapely
+
+    out = np.full(len(quads_xy), np.inf)
+    if region.is_empty:
+        return out
+    finite = np.isfinite(quads_xy).all(axis=(1, 2))
+    some = np.isfinite(quads_xy).all(axis=2).any(axis=1)
+    q = quads_xy[finite]
+    if len(q):
+        out[finite] = shapely.distance(region.boundary, shapely.polygons(np.concatenate([q, q[:, :1]], axis=1)))
+    out[some & ~finite] = 0.0
+    return out
+
+
+def _segments(view: MeshView) -> FloatArray:
+    """Every segment of every face's perimeter (a piece of a box edge), as sorted (a, b) node pairs."""
+    pairs = [np.column_stack([loop, np.roll(loop, -1)]) for loop in view.loops if len(loop) >= 2]
+    seg = np.sort(np.vstack(pairs), axis=1)
+    return np.unique(seg, axis=0)
+
+
+def _segment_distance(region: Any, a_xy: FloatArray, b_xy: FloatArray) -> FloatArray:
+    """Distance from each mapped segment to the region's boundary, metres (0 for a failed end: refine it)."""
+    import shapely
+
+    out = np.zeros(len(a_xy))
+    if region.is_empty:
+        return np.full(len(a_xy), np.inf)
+    ok = np.isfinite(a_xy).all(axis=1) & np.isfinite(b_xy).all(axis=1)
+    if ok.any():
+        out[ok] = shapely.distance(region.boundary, shapely.linestrings(np.stack([a_xy[ok], b_xy[ok]], axis=1)))
+    return out
+
+
+def refine(
+    model: DescentModel,
+    columns: Sequence[int],
+    half_widths: Sequence[float],
+    n_parameters: int,
+    altitudes_m: Sequence[float],
+    tolerance_m: float,
+    max_nodes: int,
+    progress: Progress | None = None,
+) -> FacesRun:
+    """Mesh the 2-faces, simulate the nodes and refine near the boundary within ``max_nodes`` simulations.
+
+    Two kinds of refinement share the budget, largest error first. Where a face's image is the inside
+    of its mapped perimeter (no fold), the region's boundary is made of perimeter segments, which are
+    pieces of box edges: such a segment near the boundary is halved (one new node, on every face that
+    shares the edge). Where a face folds, the boundary runs through its cells: a cell near the boundary
+    is split in four (at most five new nodes).
+
+    Raises
+    ------
+    ValueError
+        If the base mesh alone needs more than ``max_nodes`` simulations (the settings check first).
+    """
+    hw = np.asarray(half_widths, dtype=np.float64)
+    alts = tuple(float(h) for h in altitudes_m)
+    mesh = FaceMesh(len(columns), BASE_CELLS)
+    if len(mesh.nodes) > max_nodes:
+        raise ValueError(f"the base mesh needs {len(mesh.nodes)} simulations, more than {max_nodes}")
+    east, north, _ = _simulate(model, _to_u(mesh, 0, columns, hw, n_parameters), alts)
+    run = FacesRun(mesh, alts, east, north)
+    seg_error: dict[tuple[int, int], float] = {}
+    for _ in range(MAX_ROUNDS):
+        if progress is not None:
+            progress(min(0.95, len(mesh.nodes) / max_nodes), "faces")
+        view = MeshView(mesh)
+        seg = _segments(view)
+        seg_err = np.array([seg_error.get((int(a), int(b)), math.inf) for a, b in seg])
+        seg_len = np.zeros(len(seg))
+        seg_near = np.zeros(len(seg), dtype=bool)
+        regions, folded = [], set()
+        for a in range(len(alts)):
+            xy = np.column_stack([run.east_m[:, a], run.north_m[:, a]])
+            region, fallback = traced_region(view, xy[:, 0], xy[:, 1], tolerance_m)
+            regions.append((xy, region))
+            folded.update(fallback)
+            pa, pb = xy[seg[:, 0]], xy[seg[:, 1]]
+            length = np.hypot(*(pa - pb).T)
+            length = np.where(np.isfinite(length), length, 0.0)
+            seg_len = np.maximum(seg_len, length)
+            # A segment's true image lies within its error of the chord; an unhalved one's error is
+            # unknown, bounded by its length.
+            seg_near |= _segment_distance(region, pa, pb) <= np.minimum(seg_err, length) + tolerance_m
+        cells = [k for k, f in zip(view.leaves, view.cell_face.tolist(), strict=True) if f in folded]
+        cell_err = np.array([mesh.parent_error[k] for k in cells])
+        cell_size = np.zeros(len(cells))
+        cell_near = np.zeros(len(cells), dtype=bool)
+        if cells:
+            c = mesh.corners(cells)
+            for xy, region in regions:
+                p = xy[c]
+                diam = np.fmax(np.hypot(*(p[:, 0] - p[:, 2]).T), np.hypot(*(p[:, 1] - p[:, 3]).T))
+                diam = np.where(np.isfinite(diam), diam, 0.0)
+                cell_size = np.maximum(cell_size, diam)
+                cell_near |= _cell_distance(region, p) <= np.minimum(cell_err, diam) + tolerance_m
+        lattice_len = np.abs(mesh.node_array()[seg[:, 0]] - mesh.node_array()[seg[:, 1]]).max(axis=1)
+        seg_ok = seg_near & (seg_err > tolerance_m) & (lattice_len >= 2)
+        cell_ok = cell_near & (cell_err > tolerance_m) & (mesh.cell_size(cells) >= 2 if cells else False)
+        left = np.r_[np.where(seg_near, np.minimum(seg_err, seg_len), 0.0), np.where(cell_near, np.minimum(cell_err, cell_size), 0.0)]
+        run.max_error_m = float(left.max(initial=0.0))
+        # One queue: (error, size, kind, index); kind 0 = segment, 1 = cell.
+        queue = [(float(seg_err[i]), float(seg_len[i]), 0, int(i)) for i in np.flatnonzero(seg_ok)]
+        queue += [(float(cell_err[i]), float(cell_size[i]), 1, int(i)) for i in np.flatnonzero(cell_ok)]
+        if not queue:
+            run.converged = True
+            break
+        queue.sort(key=lambda q: (-q[0], -q[1]))
+        planned: set[tuple[int, ...]] = set()
+        chosen_seg: list[int] = []
+        chosen_cell: list[int] = []
+        room = max_nodes - len(mesh.nodes)
+        nodes = mesh.nodes
+        for _err, _size, kind, i in queue:
+            if kind == 0:
+                za, zb = nodes[seg[i, 0]], nodes[seg[i, 1]]
+                new = [tuple((x + y) // 2 for x, y in zip(za, zb, strict=True))]
+            else:
+                new = mesh.split_nodes(cells[i])
+            new = [z for z in new if mesh.node(z) is None and z not in planned]
+            if len(planned) + len(new) > room:
+                break
+            planned.update(new)
+            (chosen_seg if kind == 0 else chosen_cell).append(i)
+        if not chosen_seg and not chosen_cell:
+            break
+        start = len(mesh.nodes)
+        split_cells = [cells[i] for i in chosen_cell]
+        corners = mesh.corners(split_cells)
+        children = [mesh.split(k, math.inf) for k in split_cells]
+        mids = []
+        for i in chosen_seg:
+            za, zb = nodes[seg[i, 0]], nodes[seg[i, 1]]
+            mids.append(mesh.add_node(tuple((x + y) // 2 for x, y in zip(za, zb, strict=True))))
+        e_new, n_new, _ = _simulate(model, _to_u(mesh, start, columns, hw, n_parameters), alts)
+        run.east_m = np.vstack([run.east_m, e_new])
+        run.north_m = np.vstack([run.north_m, n_new])
+        for i, m in zip(chosen_seg, mids, strict=True):
+            a, b = int(seg[i, 0]), int(seg[i, 1])
+            quarter = _deviation(run, m, (a, b)) / 4.0
+            seg_error[tuple(sorted((a, m)))] = quarter  # type: ignore[index]
+            seg_error[tuple(sorted((m, b)))] = quarter  # type: ignore[index]
+        for k, c4, kids in zip(split_cells, corners, children, strict=True):
+            mid = [mesh.node(z) for z in mesh.split_nodes(k)]
+            pairs = ((c4[0], c4[1]), (c4[1], c4[2]), (c4[2], c4[3]), (c4[3], c4[0]))
+            devs = [_deviation(run, int(m), (int(a), int(b))) for m, (a, b) in zip(mid[:4], pairs, strict=True)]
+            devs.append(_deviation(run, int(mid[4]), tuple(int(v) for v in c4)))
+            for m, (a, b), dv in zip(mid[:4], pairs, devs[:4], strict=True):
+                seg_error[tuple(sorted((int(a), int(m))))] = dv / 4.0  # type: ignore[index]
+                seg_error[tuple(sorted((int(m), int(b))))] = dv / 4.0  # type: ignore[index]
+            for kid in kids:
+                mesh.parent_error[kid] = max(devs) / 4.0
+        run.rounds.append(
+            {
+                "segments_halved": len(chosen_seg),
+                "cells_split": len(chosen_cell),
+                "simulations": len(mesh.nodes) - start,
+                "largest_error_m": round(float(run.max_error_m), 3) if math.isfinite(run.max_error_m) else None,
+            }
+        )
+    return run
+
+
+def _deviation(run: FacesRun, node: int, around: tuple[int, ...]) -> float:
+    """Largest distance (any altitude) of a node's crossing from the mean of the nodes ``around`` it.
+
+    ``inf`` where a run failed: the shape there is unknown, so the piece stays a candidate.
+    """
+    idx = list(around)
+    de = run.east_m[node] - run.east_m[idx].mean(axis=0)
+    dn = run.north_m[node] - run.north_m[idx].mean(axis=0)
+    dev = np.hypot(de, dn)
+    return float(dev.max()) if np.all(np.isfinite(dev)) else math.inf
+
+
+def interior_check(
+    model: DescentModel,
+    tube: RegionTube,
+    columns: Sequence[int],
+    half_widths: Sequence[float],
+    n_parameters: int,
+    n: int,
+    seed: int,
+) -> list[dict[str, Any]]:
+    """Random points inside the box against the traced regions: how far outside any of them falls.
+
+    Returns one entry per job altitude (tube order): points, how many lie more than 1 m outside, the
+    largest distance outside in metres.
+    """
+    import shapely
+
+    if n <= 0:
+        return []
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 0x46414345]))
+    U = np.zeros((n, n_parameters))
+    U[:, list(columns)] = rng.uniform(-1.0, 1.0, size=(n, len(columns))) * np.asarray(half_widths)
+    east, north, _ = _simulate(model, U, tube.altitudes_m)
+    out = []
+    for a, region in enumerate(tube.regions):
+        ok = np.isfinite(east[:, a]) & np.isfinite(north[:, a])
+        pts = shapely.points(east[ok, a], north[ok, a])
+        d = shapely.distance(region.geometry, pts) if len(pts) else np.zeros(0)
+        out.append(
+            {
+                "altitude_m": region.altitude_m,
+                "points": int(ok.sum()),
+                "outside_over_1m": int(np.sum(d > 1.0)),
+                "max_outside_m": round(float(np.max(d, initial=0.0)), 3),
+            }
+        )
+    return out
