@@ -43,17 +43,21 @@ def _describe(exc: BaseException) -> str:
 
 
 def execute_job(ctx: WorkerContext, app: Celery, job_id: str, hostname: str) -> str:
-    """Run a job, or for a tube plan it and fan the subproblems out as a chord."""
+    """Run a job, or for a moead tube plan it and fan the subproblems out as a chord."""
     store, settings = ctx.store, ctx.settings
     job = store.claim(job_id, hostname, stale_after_s=settings.heartbeat_timeout_s, max_attempts=settings.max_attempts)
     if job is None:
         return "skipped"  # another runner has it, it is finished or cancelled, or out of attempts
     try:
         resolved = ResolvedJob.from_stored(job.spec, job.kind, job.budget)
-        if isinstance(resolved.settings, TubeSettings):
+        if isinstance(resolved.settings, TubeSettings) and resolved.settings.method == "moead":
             return _start_tube(ctx, app, job, resolved.case, resolved.settings)
         with JobMonitor(store, job_id, interval_s=settings.job_heartbeat_s) as monitor:
-            outcome = run_local(resolved, monitor.progress, settings.paced_work_s)
+            if isinstance(resolved.settings, TubeSettings):
+                with all_cores():  # a faces tube is one process's batches: give them every core
+                    outcome = run_local(resolved, monitor.progress, settings.paced_work_s)
+            else:
+                outcome = run_local(resolved, monitor.progress, settings.paced_work_s)
         store.succeed(job_id, outcome.result, summary=outcome.summary, simulations_used=outcome.simulations)
         return "succeeded"
     except JobCancelledError:

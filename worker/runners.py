@@ -11,6 +11,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from app.engine.descent_model import Progress
+from app.engine.reach.settings import TubeSettings
 from app.preflight import ResolvedJob
 from app.spec import Case, MonteCarloSettings, SensitivitySettings, SimulateSettings
 from worker.pacing import paced
@@ -123,8 +124,31 @@ def run_sensitivity(
     return Outcome(fc, with_day(case, doc), int(result.n_simulations))
 
 
+def run_tube_faces(case: Case, settings: TubeSettings, progress: Progress, paced_s: float = 1.0) -> Outcome:
+    """A faces tube in this process: every refinement round is one batch on all of this process's threads."""
+    from dataclasses import replace
+
+    from app.engine.day import day_properties
+    from app.engine.reach.faces import compute_faces_tube
+
+    last = [0.0, "plan"]
+
+    def report(fraction: float, stage: str) -> None:
+        last[:] = [fraction, stage]
+        progress(fraction, stage)
+
+    # Between two pieces of a batch the last progress is said again: the heartbeat, and a cancel
+    # raised from it, are seen about every paced_s even inside one refinement round.
+    model = paced(case, lambda rows: progress(float(last[0]), str(last[1])), paced_s)
+    result = compute_faces_tube(model, settings, report)
+    # The paced wrapper is not a Case: the day's context comes from the case itself.
+    result = replace(result, day=day_properties(case), deployment_utc=case.deployment.utc)
+    metrics = result.metrics()
+    return Outcome(result.to_geojson(case), metrics, int(metrics.get("simulations", 0)))
+
+
 def run_local(job: ResolvedJob, progress: Progress, paced_s: float = 1.0) -> Outcome:
-    """Run a job that needs no fan-out (every kind but the tube) in this process.
+    """Run a job that needs no fan-out (every kind but a moead tube) in this process.
 
     ``paced_s``: seconds of engine work between two progress calls (0: the engine's own batches).
     """
@@ -135,4 +159,6 @@ def run_local(job: ResolvedJob, progress: Progress, paced_s: float = 1.0) -> Out
         return run_montecarlo(job.case, s, progress, job.budget, paced_s)
     if isinstance(s, SensitivitySettings):
         return run_sensitivity(job.case, s, progress, job.budget, paced_s)
+    if isinstance(s, TubeSettings) and s.method == "faces":
+        return run_tube_faces(job.case, s, progress, paced_s)
     raise TypeError(f"a {job.kind.value} job is not run locally")

@@ -27,11 +27,15 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
 
 from app.engine.errors import CaseError
+
+if TYPE_CHECKING:
+    from app.engine.region import Region
 
 FloatArray = NDArray[np.float64]
 
@@ -268,6 +272,11 @@ class Ring:
         """Enclosed area, m^2."""
         return abs(polygon_area_m2(self.east_m, self.north_m))
 
+    @property
+    def max_radius_m(self) -> float:
+        """Largest distance from O^H to the ring, metres."""
+        return float(np.max(self.radius_m))
+
     def contains(self, east_m: FloatArray, north_m: FloatArray) -> NDArray[np.bool_]:
         """Whether points lie inside the ring or on it (boundary counts as inside)."""
         import shapely
@@ -384,7 +393,7 @@ class Tube:
         )
 
 
-def inside_share(ring: Ring, east_m: FloatArray, north_m: FloatArray) -> float:
+def inside_share(ring: Ring | Region, east_m: FloatArray, north_m: FloatArray) -> float:
     """Share (0..1) of the finite points that lie inside the ring or on it; NaN for no points."""
     e = np.asarray(east_m, dtype=np.float64)
     n = np.asarray(north_m, dtype=np.float64)

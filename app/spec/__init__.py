@@ -28,11 +28,15 @@ from app.spec.case import (
 )
 from app.spec.errors import CaseError, Loc, Problem, dotted, field_to_loc
 from app.spec.jobs import (
+    DEFAULT_FACES_BUDGET,
+    DEFAULT_INTERIOR_CHECK_N,
     DEFAULT_MONTECARLO_N,
     DEFAULT_SEED,
     DEFAULT_SOBOL_N,
+    DEFAULT_TOLERANCE_M,
     DEFAULT_TUBE_BUDGET,
     DEFAULT_TUBE_METHOD,
+    MOEAD_FIELDS,
     PAPER_GENERATIONS,
     PAPER_POPULATION,
     TUBE_METHODS,
@@ -56,12 +60,16 @@ from app.spec.parameters import PAPER_PARAMETERS, PARAMETER_NAMES, UNCERTAIN_PAR
 
 __all__ = [
     "CROSS_FIELD_RULES",
+    "DEFAULT_FACES_BUDGET",
+    "DEFAULT_INTERIOR_CHECK_N",
     "DEFAULT_MONTECARLO_N",
     "DEFAULT_SEED",
     "DEFAULT_SOBOL_N",
+    "DEFAULT_TOLERANCE_M",
     "DEFAULT_TUBE_BUDGET",
     "DEFAULT_TUBE_METHOD",
     "LIMITS",
+    "MOEAD_FIELDS",
     "PAPER_ALTITUDES_M",
     "PAPER_GENERATIONS",
     "PAPER_PARAMETERS",

@@ -37,17 +37,31 @@ PAPER_GENERATIONS = 100
 #: asked for by naming its population and generations (200 and 100).
 DEFAULT_TUBE_BUDGET = 20_000
 
+#: Budget of a faces tube that names none: the CE-5 tube at the paper's five altitudes converges to
+#: its default tolerance in about 1,200 simulations plus the interior and Monte Carlo checks
+#: (BENCHMARKS.md, "Tube accuracy"); 10,000 leaves room for wider boxes and more altitudes.
+DEFAULT_FACES_BUDGET = 10_000
+#: Boundary accuracy the faces method refines to, metres: a fifth of the 10 m the accuracy bench
+#: judges by (a piece's error is estimated, not bounded, so the margin is kept).
+DEFAULT_TOLERANCE_M = 2.0
+#: Random points inside the decision box that check the faces method's region (docs/tube.md).
+DEFAULT_INTERIOR_CHECK_N = 256
+
 #: Tube boundary methods, by the name `job.method` takes. A second method is one more entry here
 #: (and its solver in app.engine.reach); every check, schema and document reads this table.
 TUBE_METHODS: dict[str, str] = {
+    "faces": "exact for any shape: the region traced from the images of the decision box's 2-faces, refined "
+    "where the boundary is uncertain until tolerance_m (Polygon or MultiPolygon with holes; docs/tube.md)",
     "moead": "the paper's: eight bi-objective quadrant problems per altitude solved by MOEA/D (pymoo, "
-    "Tchebycheff), rings from the union of their boundary candidates",
+    "Tchebycheff), rings from the union of their boundary candidates (star-shaped about the nominal point)",
 }
 
 MontecarloDesign = Literal["random", "sobol"]
 InitialPopulation = Literal["random", "corners", "edges"]
-TubeMethod = Literal["moead"]
-DEFAULT_TUBE_METHOD: TubeMethod = "moead"
+TubeMethod = Literal["faces", "moead"]
+DEFAULT_TUBE_METHOD: TubeMethod = "faces"
+#: Job fields only the paper's method reads: naming one without a method asks for it.
+MOEAD_FIELDS = ("population", "generations", "initial")
 JobAltitude = Annotated[float, Strict(), LIMITS["job.altitudes_m[]"]]
 ParameterName = Annotated[str, Strict(), Field(max_length=64, json_schema_extra={"enum": list(PARAMETER_NAMES)})]
 
@@ -146,7 +160,12 @@ class JobSettings(SpecModel):
     method: TubeMethod | None = described(
         "tube: how the boundary is found; "
         + "; ".join(f"{name} = {what}" for name, what in TUBE_METHODS.items())
-        + f" (default {DEFAULT_TUBE_METHOD}).",
+        + f" (default {DEFAULT_TUBE_METHOD}; moead when population, generations or initial is given).",
+        default=None,
+    )
+    tolerance_m: Annotated[float, Strict(False), LIMITS["job.tolerance_m"]] | None = described(
+        f"tube, faces method: boundary accuracy to refine to, m (default {DEFAULT_TOLERANCE_M:g}); the budget "
+        f"caps the refinement (default {DEFAULT_FACES_BUDGET}).",
         default=None,
     )
     population: Annotated[int, LIMITS["job.population"]] | None = described(

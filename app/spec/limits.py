@@ -290,6 +290,13 @@ LIMITS: dict[str, Limit] = {
     ),
     "job.generations": Limit(1, 1000, "", "the paper runs 100; 1000 is ten times its effort"),
     "job.n_angles": Limit(8, 100_000, "", "vertices of the common angular grid of the rings"),
+    "job.tolerance_m": Limit(
+        0.1,
+        10_000.0,
+        "m",
+        "below 0.1 m the engine's own landing error (about 0.05 m against a converged run) is the limit; "
+        "above 10 km nothing would be refined",
+    ),
     # -- job settings of one kind (checked when the job is resolved)
     "job.n@montecarlo": Limit(1, 10_000_000, "runs", "a Monte Carlo job needs at least one sampled run"),
     "job.n@sensitivity": Limit(2, 1_048_576, "", "Sobol' base count N: a power of two, from 2 to 2^20"),

@@ -152,6 +152,7 @@ def live_outputs(
     *,
     rings_m: Sequence[tuple[float, FloatArray, FloatArray]] = (),
     ring_at: Callable[[float], tuple[FloatArray, FloatArray]] | None = None,
+    geometry_at: Callable[[float], Any] | None = None,
     zones: Any = None,
     levels: Sequence[float] = HDR_LEVELS,
 ) -> LiveOutputs:
@@ -164,6 +165,8 @@ def live_outputs(
     to_lonlat : the model's local metres -> (lon, lat) map (zones are given in WGS84).
     rings_m : (altitude, east, north) of each ring, metres.
     ring_at : the tube interpolated at any altitude between its rings ((east, north) vertices).
+    geometry_at : the tube's shapely geometry (metres) at any altitude between its rings; when given it
+        is used instead of the rings' vertices (a region of any shape, with holes).
     zones : ``app.spec.zones.ZoneCollection`` or None.
     levels : probability levels of the regions.
     """
@@ -179,13 +182,13 @@ def live_outputs(
         coords = [f.geometry.coordinates for f in zones.features]
         polys = zone_polygons_m(coords, to_lonlat)
         alts = [h for h, _, _ in rings_m]
-        ring_polys = [_ring_polygon(e, n) for _, e, n in rings_m]
+        ring_polys = [geometry_at(h) if geometry_at else _ring_polygon(e, n) for h, e, n in rings_m]
         pass_alts: list[float] = []
         pass_polys: list[Any] = []
-        if ring_at is not None and len(alts) >= 2:
+        if (ring_at is not None or geometry_at is not None) and len(alts) >= 2:
             lo, hi = min(alts), max(alts)
             pass_alts = [float(h) for h in np.unique(np.r_[np.arange(lo, hi, PASS_STEP_M), hi])]
-            pass_polys = [_ring_polygon(*ring_at(h)) for h in pass_alts]
+            pass_polys = [geometry_at(h) if geometry_at else _ring_polygon(*ring_at(h)) for h in pass_alts]  # type: ignore[misc]
         landing = next((c for c in clouds if abs(c.altitude_m - ground_altitude_m) <= 0.5), None)
         reports = zone_reports(
             names,

@@ -18,6 +18,7 @@ from app.engine.live.outputs import LiveOutputs, live_outputs
 from app.engine.reach.model import DescentModel, FloatArray, Progress, _nominal_track, _to_lonlat
 from app.engine.reach.settings import TubeSettings
 from app.engine.reach.subproblem import SubproblemResult
+from app.engine.region import Region, RegionTube
 from app.engine.tube import Ring, Tube, hull_area_m2, inside_share, ring_from_points
 
 if TYPE_CHECKING:
@@ -100,7 +101,7 @@ class TubeResult:
     """
 
     settings: TubeSettings
-    tube: Tube
+    tube: Tube | RegionTube
     altitude_metrics: tuple[AltitudeMetrics, ...]
     nominal_east_m: FloatArray = field(repr=False)
     nominal_north_m: FloatArray = field(repr=False)
@@ -117,8 +118,10 @@ class TubeResult:
     deployment_utc: datetime | None = None
     live: LiveOutputs | None = field(default=None, repr=False)
     """Probability regions, crossing-time windows and hazard zones (app.engine.live), None without them."""
+    method_metrics: dict[str, Any] = field(default_factory=dict)
+    """What the boundary method reports of itself (faces: mesh, rounds, convergence, interior check)."""
 
-    def ring(self, altitude_m: float) -> Ring:
+    def ring(self, altitude_m: float) -> Ring | Region:
         """The ring at an altitude (a job altitude, or interpolated between them)."""
         return self.tube.ring_at(altitude_m)
 
@@ -128,12 +131,15 @@ class TubeResult:
         return self.rings_m()
 
     def rings_m(self) -> dict[float, FloatArray]:
-        """Ring vertices per job altitude: (n_angles, 2) east/north arrays in metres, counter-clockwise."""
+        """Ring vertices per job altitude: (n, 2) east/north arrays in metres, counter-clockwise (for a
+        faces region: the exterior of its largest part)."""
         return {r.altitude_m: np.column_stack([r.east_m, r.north_m]) for r in self.tube.rings}
 
     def metrics(self) -> dict[str, Any]:
         """The ``metrics.json`` document."""
         s = self.settings
+        if s.method == "faces":
+            return self._faces_metrics()
         doc = {
             "method": s.method,
             "method_description": "MOEA/D (pymoo, Tchebycheff), 8 quadrant subproblems per altitude, rings from "
@@ -170,6 +176,35 @@ class TubeResult:
         }
         return dict(with_crossing_utc(doc, self.deployment_utc))
 
+    def _faces_metrics(self) -> dict[str, Any]:
+        s = self.settings
+        doc = {
+            "method": s.method,
+            "method_description": "regions traced from the images of the decision box's 2-faces, refined near the "
+            "boundary (docs/tube.md); Monte Carlo target shooting for comparison",
+            "simulations": int(self.simulations.get("total", 0)),
+            "simulations_breakdown": dict(self.simulations),
+            "n_failed_evaluations": self.n_failed,
+            "budget": s.budget,
+            "budget_note": s.budget_note,
+            "tolerance_m": s.tolerance_m,
+            "parameters": list(s.parameters),
+            "seed": s.seed,
+            "mc_n": s.mc_n,
+            "mc_seed": s.mc_seed,
+            **self.method_metrics,
+            "wall_time_s": self.wall_time_s,
+            "workers": self.workers,
+            "settings": s.to_dict(),
+            "altitudes": [
+                {**m.to_dict(), **(self.live.window_properties(m.altitude_m) if self.live else {})}
+                for m in self.altitude_metrics
+            ],
+            **(self.live.summary() if self.live else {}),
+            **self.day,
+        }
+        return dict(with_crossing_utc(doc, self.deployment_utc))
+
     def _metric(self, altitude_m: float) -> AltitudeMetrics:
         for m in self.altitude_metrics:
             if m.altitude_m == altitude_m:
@@ -178,6 +213,8 @@ class TubeResult:
 
     def rings_csv(self, case: DescentModel) -> str:
         """``rings.csv``: one row per ring vertex (altitude, angle, east, north, lon, lat, radius)."""
+        if isinstance(self.tube, RegionTube):
+            return _regions_csv(self.tube, case)
         lines = ["altitude_m,angle_deg,east_m,north_m,lon_deg,lat_deg,radius_m"]
         for ring in sorted(self.tube.rings, key=lambda r: -r.altitude_m):
             lon, lat = _to_lonlat(case, ring.east_m, ring.north_m)
@@ -203,15 +240,20 @@ class TubeResult:
         for h in self.settings.altitudes_m:
             ring = self.tube.ring_at(h)
             m = self._metric(h)
-            coords = ll(ring.east_m, ring.north_m)
-            coords.append(coords[0])
             nominal = ll(np.array([ring.origin_east_m]), np.array([ring.origin_north_m]))[0]
-            props = {"kind": "ring", **m.to_dict(), "nominal_lonlat": nominal, "n_vertices": ring.angles_rad.size}
+            props = {"kind": "ring", **m.to_dict(), "nominal_lonlat": nominal}
+            if isinstance(ring, Region):
+                geometry = _region_geometry(ring, ll)
+                props.update(n_vertices=sum(len(r) - 1 for p in ring.polygons_m() for r in p),
+                             n_parts=ring.n_parts, n_holes=ring.n_holes)  # fmt: skip
+            else:
+                coords = ll(ring.east_m, ring.north_m)
+                coords.append(coords[0])
+                geometry = {"type": "Polygon", "coordinates": [coords]}
+                props["n_vertices"] = ring.angles_rad.size
             if self.live is not None:
                 props.update(self.live.window_properties(h))
-            features.append(
-                {"type": "Feature", "geometry": {"type": "Polygon", "coordinates": [coords]}, "properties": props}
-            )
+            features.append({"type": "Feature", "geometry": geometry, "properties": props})
         e, n, h_m = self.nominal_east_m, self.nominal_north_m, self.nominal_altitude_m
         step = max(1, math.ceil(len(e) / 500))
         keep = np.unique(np.r_[np.arange(0, len(e), step), len(e) - 1])
@@ -302,6 +344,47 @@ def assemble_tube(
             )
         )
     tube = Tube.from_rings(rings)
+    sub_sims = sum(r.simulations for r in results)
+    seeds = settings.n_seeds
+    summary = tuple(
+        {
+            "index": r.subproblem.index,
+            "altitude_m": r.subproblem.altitude_m,
+            "frame_deg": r.subproblem.frame_deg,
+            "quadrant": r.subproblem.quadrant,
+            "evaluations": r.evaluations,
+            "simulations": r.simulations,
+            "n_failed": r.n_failed,
+            "n_candidates": len(r.candidates_u),
+        }
+        for r in results
+    )
+    return finish_tube(
+        case,
+        settings,
+        tube,
+        {"nominal": 2, "seeds": seeds, "subproblems": sub_sims},
+        progress,
+        evaluations=sum(r.evaluations for r in results),
+        n_failed=sum(r.n_failed for r in results),
+        subproblem_summary=summary,
+    )
+
+
+def finish_tube(
+    case: DescentModel,
+    settings: TubeSettings,
+    tube: Tube | RegionTube,
+    simulations: dict[str, int],
+    progress: Progress | None = None,
+    **fields: Any,
+) -> TubeResult:
+    """The Monte Carlo comparison, the live outputs and the per-altitude metrics of a traced tube.
+
+    ``simulations``: what the boundary search ran so far, by part; the Monte Carlo check and the
+    total are added. ``fields``: further :class:`TubeResult` fields of the method.
+    """
+    alts = settings.altitudes_m
     if progress is not None:
         progress(0.05, "rings")
     nom_e, nom_n, nom_h = _nominal_track(case)
@@ -334,33 +417,13 @@ def assemble_tube(
                 mc_hull_area_m2=hull,
                 mc_points=len(mc_e[ai]),
                 n_candidates=ring.n_candidates,
-                max_radius_m=float(np.max(ring.radius_m)),
+                max_radius_m=ring.max_radius_m,
                 nominal_east_m=ring.origin_east_m,
                 nominal_north_m=ring.origin_north_m,
             )
         )
-    sub_sims = sum(r.simulations for r in results)
-    seeds = settings.n_seeds
-    sims = {
-        "nominal": 2,
-        "seeds": seeds,
-        "subproblems": sub_sims,
-        "montecarlo": mc_sims,
-        "total": 2 + seeds + sub_sims + mc_sims,
-    }
-    summary = tuple(
-        {
-            "index": r.subproblem.index,
-            "altitude_m": r.subproblem.altitude_m,
-            "frame_deg": r.subproblem.frame_deg,
-            "quadrant": r.subproblem.quadrant,
-            "evaluations": r.evaluations,
-            "simulations": r.simulations,
-            "n_failed": r.n_failed,
-            "n_candidates": len(r.candidates_u),
-        }
-        for r in results
-    )
+    sims = {**simulations, "montecarlo": mc_sims}
+    sims["total"] = sum(sims.values())
     if progress is not None:
         progress(1.0, "assembled")
     return TubeResult(
@@ -373,16 +436,43 @@ def assemble_tube(
         mc_east_m=tuple(mc_e),
         mc_north_m=tuple(mc_n),
         simulations=sims,
-        evaluations=sum(r.evaluations for r in results),
-        n_failed=sum(r.n_failed for r in results),
-        subproblem_summary=summary,
         live=live,
         day=day_properties(case) if isinstance(case, Case) else {},
         deployment_utc=case.deployment.utc if isinstance(case, Case) else None,
+        **fields,
     )
 
 
-def _live(case: DescentModel, settings: TubeSettings, tube: Tube, mc: MonteCarloResult | None) -> LiveOutputs:
+def _region_geometry(region: Region, ll: Any) -> dict[str, Any]:
+    """GeoJSON Polygon (one part) or MultiPolygon of a region, [lon, lat], RFC 7946 winding."""
+    polys = [[ll(r[:, 0], r[:, 1]) for r in rings] for rings in region.polygons_m()]
+    if len(polys) == 1:
+        return {"type": "Polygon", "coordinates": polys[0]}
+    return {"type": "MultiPolygon", "coordinates": polys}
+
+
+def _regions_csv(tube: RegionTube, case: DescentModel) -> str:
+    """rings.csv of a faces tube: the moead columns, then ``part`` (polygon) and ``ring`` (0 exterior, k hole k)."""
+    lines = ["altitude_m,angle_deg,east_m,north_m,lon_deg,lat_deg,radius_m,part,ring"]
+    for region in sorted(tube.regions, key=lambda r: -r.altitude_m):
+        for p, rings in enumerate(region.polygons_m()):
+            for k, r in enumerate(rings):
+                e, n = r[:-1, 0], r[:-1, 1]
+                lon, lat = _to_lonlat(case, e, n)
+                de, dn = e - region.origin_east_m, n - region.origin_north_m
+                ang = np.degrees(np.mod(np.arctan2(dn, de), 2 * math.pi))
+                rad = np.hypot(de, dn)
+                for v in range(len(e)):
+                    lines.append(
+                        f"{region.altitude_m:g},{ang[v]:.4f},{e[v]:.3f},{n[v]:.3f},{lon[v]:.7f},{lat[v]:.7f},"
+                        f"{rad[v]:.3f},{p},{k}"
+                    )
+    return "\n".join(lines) + "\n"
+
+
+def _live(
+    case: DescentModel, settings: TubeSettings, tube: Tube | RegionTube, mc: MonteCarloResult | None
+) -> LiveOutputs:
     """Probability regions and time windows of the Monte Carlo check, and the hazard zones."""
 
     def ring_at(h: float) -> tuple[FloatArray, FloatArray]:
@@ -395,6 +485,7 @@ def _live(case: DescentModel, settings: TubeSettings, tube: Tube, mc: MonteCarlo
         lambda e, n: _to_lonlat(case, e, n),
         rings_m=[(r.altitude_m, r.east_m, r.north_m) for r in tube.rings],
         ring_at=ring_at,
+        geometry_at=(lambda h: tube.ring_at(h).geometry) if isinstance(tube, RegionTube) else None,
         # UTC twins of every crossing time are added by app.engine.day (with_day) afterwards.
         zones=settings.zones,
     )

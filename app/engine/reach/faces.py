@@ -25,15 +25,21 @@ image of edges and of fold curves inside 2-faces. The method therefore
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from app.engine.errors import CaseError
 from app.engine.reach.facemesh import FaceMesh
 from app.engine.reach.model import DescentModel, FloatArray, Progress, _simulate
 from app.engine.region import MeshView, RegionTube, traced_region
+
+if TYPE_CHECKING:
+    from app.engine.reach.assembly import TubeResult
+    from app.engine.reach.settings import TubeSettings
 
 #: Cells per side of every face at the start: 2 (3 x 3 nodes) sees every face's middle once, so a face
 #: whose image folds is caught before refinement starts.
@@ -77,6 +83,7 @@ class FacesRun:
 
 
 def _to_u(mesh: FaceMesh, start: int, columns: Sequence[int], hw: FloatArray, n_parameters: int) -> FloatArray:
+    """Deviation rows (case order, parameter units) of the nodes from index ``start`` on."""
     z = mesh.unit_coordinates(start)
     U = np.zeros((len(z), n_parameters))
     U[:, list(columns)] = z * hw
@@ -95,7 +102,7 @@ def _cell_distance(region: Any, quads_xy: FloatArray) -> FloatArray:
     if region.is_empty:
         return out
     finite = np.isfinite(quads_xy).all(axis=(1, 2))
-    some = np.isfinite(quads_xy).all(axis=2).any(axis=1)
+    some = np.any(np.isfinite(quads_xy).all(axis=2), axis=1)
     q = quads_xy[finite]
     if len(q):
         out[finite] = shapely.distance(region.boundary, shapely.polygons(np.concatenate([q, q[:, :1]], axis=1)))
@@ -126,7 +133,7 @@ def _segment_distance(region: Any, a_xy: FloatArray, b_xy: FloatArray) -> FloatA
 def refine(
     model: DescentModel,
     columns: Sequence[int],
-    half_widths: Sequence[float],
+    half_widths: Sequence[float] | FloatArray,
     n_parameters: int,
     altitudes_m: Sequence[float],
     tolerance_m: float,
@@ -190,7 +197,10 @@ def refine(
         lattice_len = np.abs(mesh.node_array()[seg[:, 0]] - mesh.node_array()[seg[:, 1]]).max(axis=1)
         seg_ok = seg_near & (seg_err > tolerance_m) & (lattice_len >= 2)
         cell_ok = cell_near & (cell_err > tolerance_m) & (mesh.cell_size(cells) >= 2 if cells else False)
-        left = np.r_[np.where(seg_near, np.minimum(seg_err, seg_len), 0.0), np.where(cell_near, np.minimum(cell_err, cell_size), 0.0)]
+        left = np.r_[
+            np.where(seg_near, np.minimum(seg_err, seg_len), 0.0),
+            np.where(cell_near, np.minimum(cell_err, cell_size), 0.0),
+        ]
         run.max_error_m = float(left.max(initial=0.0))
         # One queue: (error, size, kind, index); kind 0 = segment, 1 = cell.
         queue = [(float(seg_err[i]), float(seg_len[i]), 0, int(i)) for i in np.flatnonzero(seg_ok)]
@@ -231,16 +241,16 @@ def refine(
         for i, m in zip(chosen_seg, mids, strict=True):
             a, b = int(seg[i, 0]), int(seg[i, 1])
             quarter = _deviation(run, m, (a, b)) / 4.0
-            seg_error[tuple(sorted((a, m)))] = quarter  # type: ignore[index]
-            seg_error[tuple(sorted((m, b)))] = quarter  # type: ignore[index]
+            seg_error[_key(a, m)] = quarter
+            seg_error[_key(m, b)] = quarter
         for k, c4, kids in zip(split_cells, corners, children, strict=True):
-            mid = [mesh.node(z) for z in mesh.split_nodes(k)]
+            mid = [mesh.add_node(z) for z in mesh.split_nodes(k)]  # made by the split: a look-up
             pairs = ((c4[0], c4[1]), (c4[1], c4[2]), (c4[2], c4[3]), (c4[3], c4[0]))
-            devs = [_deviation(run, int(m), (int(a), int(b))) for m, (a, b) in zip(mid[:4], pairs, strict=True)]
-            devs.append(_deviation(run, int(mid[4]), tuple(int(v) for v in c4)))
+            devs = [_deviation(run, m, (int(a), int(b))) for m, (a, b) in zip(mid[:4], pairs, strict=True)]
+            devs.append(_deviation(run, mid[4], tuple(int(v) for v in c4)))
             for m, (a, b), dv in zip(mid[:4], pairs, devs[:4], strict=True):
-                seg_error[tuple(sorted((int(a), int(m))))] = dv / 4.0  # type: ignore[index]
-                seg_error[tuple(sorted((int(m), int(b))))] = dv / 4.0  # type: ignore[index]
+                seg_error[_key(int(a), m)] = dv / 4.0
+                seg_error[_key(m, int(b))] = dv / 4.0
             for kid in kids:
                 mesh.parent_error[kid] = max(devs) / 4.0
         run.rounds.append(
@@ -252,6 +262,11 @@ def refine(
             }
         )
     return run
+
+
+def _key(a: int, b: int) -> tuple[int, int]:
+    """A segment's key: its two node indices, smaller first."""
+    return (a, b) if a < b else (b, a)
 
 
 def _deviation(run: FacesRun, node: int, around: tuple[int, ...]) -> float:
@@ -270,7 +285,7 @@ def interior_check(
     model: DescentModel,
     tube: RegionTube,
     columns: Sequence[int],
-    half_widths: Sequence[float],
+    half_widths: Sequence[float] | FloatArray,
     n_parameters: int,
     n: int,
     seed: int,
@@ -302,3 +317,62 @@ def interior_check(
             }
         )
     return out
+
+
+def compute_faces_tube(
+    case: DescentModel, settings: TubeSettings, progress: Progress | None = None, workers: int | None = None
+) -> TubeResult:
+    """The faces method end to end in this process: nominal, mesh and refinement, checks, assembly.
+
+    ``workers`` is accepted for the same call as :func:`app.engine.reach.compute_tube` and reported;
+    the simulations run in batches on every numba thread of this process.
+    """
+    from app.engine.reach.assembly import finish_tube
+
+    t0 = time.perf_counter()
+    report: Progress = progress if progress is not None else (lambda f, s: None)
+    report(0.0, "plan")
+    names = [p.name for p in case.uncertainty]
+    columns = [names.index(n) for n in settings.parameters]
+    hw = np.array([float(case.uncertainty[c].half_width) for c in columns])
+    alts = settings.altitudes_m
+    east0, north0, failed0 = _simulate(case, np.zeros((1, len(names))), alts)
+    if failed0[0] or not (np.all(np.isfinite(east0[0])) and np.all(np.isfinite(north0[0]))):
+        raise CaseError("case", "the nominal descent (u = 0) failed or did not cross every job altitude")
+    mesh_share = 0.6 if settings.mc_n > 0 else 0.95
+    run = refine(
+        case, columns, hw, len(names), alts, settings.tolerance_m, settings.mesh_budget,
+        lambda f, s: report(0.01 + mesh_share * f, s),
+    )  # fmt: skip
+    view = MeshView(run.mesh)
+    tube = RegionTube.build(view, alts, run.east_m, run.north_m, east0[0], north0[0])
+    check = interior_check(case, tube, columns, hw, len(names), settings.check_n, settings.seed)
+    base = 0.01 + mesh_share
+    n_failed = int(np.sum(~np.isfinite(run.east_m).all(axis=1)))
+    method_metrics = {
+        "mesh": {
+            "parameters": len(columns),
+            "faces": len(run.mesh.faces),
+            "nodes": len(run.mesh.nodes),
+            "base_nodes": base_nodes(len(columns)),
+            "leaf_cells": len(view.leaves),
+        },
+        "converged": run.converged,
+        "largest_error_m": round(run.max_error_m, 3) if math.isfinite(run.max_error_m) else None,
+        "rounds": run.rounds,
+        "interior_check": check,
+        "regions": [
+            {"altitude_m": r.altitude_m, "parts": r.n_parts, "holes": r.n_holes} for r in sorted(
+                tube.regions, key=lambda r: -r.altitude_m)
+        ],
+    }  # fmt: skip
+    result = finish_tube(
+        case,
+        settings,
+        tube,
+        {"nominal": 2, "mesh": len(run.mesh.nodes), "interior_check": settings.check_n if check else 0},
+        lambda f, s: report(base + (1 - base) * f, s),
+        n_failed=n_failed,
+        method_metrics=method_metrics,
+    )
+    return replace(result, wall_time_s=time.perf_counter() - t0, workers=workers or 1)

@@ -108,7 +108,7 @@ def solve_local(
 def compute_tube(
     case: DescentModel, settings: TubeSettings, progress: Progress | None = None, workers: int | None = None
 ) -> TubeResult:
-    """Plan, solve (one process per core) and assemble a tube locally.
+    """Plan, solve (one process per core) and assemble a tube locally (faces: :func:`compute_faces_tube`).
 
     Parameters
     ----------
@@ -119,6 +119,10 @@ def compute_tube(
     workers : int, optional
         Processes for the subproblems; default one per core (see :func:`solve_local`).
     """
+    if settings.method == "faces":
+        from app.engine.reach.faces import compute_faces_tube
+
+        return compute_faces_tube(case, settings, progress, workers)
     t0 = time.perf_counter()
     report: Progress = progress if progress is not None else (lambda f, s: None)
     report(0.0, "plan")

@@ -20,11 +20,15 @@ from app.engine.descent_model import DescentModel
 from app.engine.reach.model import FloatArray
 from app.engine.tube import DEFAULT_N_ANGLES, FRAMES_DEG
 from app.spec import (
+    DEFAULT_FACES_BUDGET,
+    DEFAULT_INTERIOR_CHECK_N,
     DEFAULT_MONTECARLO_N,
     DEFAULT_SEED,
+    DEFAULT_TOLERANCE_M,
     DEFAULT_TUBE_BUDGET,
     DEFAULT_TUBE_METHOD,
     LIMITS,
+    MOEAD_FIELDS,
     PAPER_ALTITUDES_M,
     PAPER_GENERATIONS,
     PAPER_PARAMETERS,
@@ -217,7 +221,12 @@ class TubeSettings(ResolvedModel):
     Attributes
     ----------
     method : str
-        The boundary method (``app.spec.TUBE_METHODS``): "moead", the paper's.
+        The boundary method (``app.spec.TUBE_METHODS``): "faces" (the default, traced from the box's
+        2-faces, :mod:`app.engine.reach.faces`) or "moead", the paper's.
+    tolerance_m : float
+        faces: the boundary accuracy refinement aims at, metres.
+    check_n : int
+        faces: random points inside the box that check the traced regions.
     altitudes_m : tuple of float
         Ring altitudes above sea level, highest first, metres.
     parameters : tuple of str
@@ -270,30 +279,48 @@ class TubeSettings(ResolvedModel):
     requested_generations: int | None = None
     budget_note: str = ""
     zones: ZoneCollection | None = None
+    tolerance_m: float = DEFAULT_TOLERANCE_M
+    check_n: int = DEFAULT_INTERIOR_CHECK_N
 
     @property
     def n_subproblems(self) -> int:
-        """Subproblems of the job: 4 quadrants x frames x altitudes."""
+        """MOEA/D subproblems of the job: 4 quadrants x frames x altitudes (0 for the faces method)."""
+        if self.method == "faces":
+            return 0
         return 4 * len(self.frames_deg) * len(self.altitudes_m)
 
     @property
     def n_seeds(self) -> int:
-        """Seed vectors simulated in the plan (0 for random initial populations)."""
+        """Seed vectors simulated in the plan (0 for random initial populations and for the faces method)."""
+        if self.method == "faces":
+            return 0
         return seed_count(self.initial, len(self.parameters))
 
     @property
     def overhead_simulations(self) -> int:
-        """Simulations outside the subproblems: nominal crossings and trajectory, seeds, Monte Carlo + its nominal."""
-        return 2 + self.n_seeds + (self.mc_n + 1 if self.mc_n > 0 else 0)
+        """Simulations outside the boundary search: nominal crossings and trajectory, seeds (moead) or the
+        interior check (faces), Monte Carlo + its nominal."""
+        extra = self.check_n if self.method == "faces" else self.n_seeds
+        return 2 + extra + (self.mc_n + 1 if self.mc_n > 0 else 0)
 
     @property
     def planned_evaluations(self) -> int:
-        """Objective evaluations of all subproblems: population x (generations + 1) each."""
+        """Objective evaluations of all MOEA/D subproblems: population x (generations + 1) each (faces: 0)."""
         return self.n_subproblems * _subproblem_cost(self.population, self.generations)
 
     @property
+    def mesh_budget(self) -> int:
+        """faces: the simulations the face mesh (base and refinement) may use."""
+        return max(0, (self.budget or 0) - self.overhead_simulations)
+
+    @property
     def max_simulations(self) -> int:
-        """Upper bound of the job's simulations, what the budget is checked against: the run size."""
+        """Upper bound of the job's simulations, what the budget is checked against: the run size.
+
+        faces: the budget (refinement stops earlier when every boundary piece is within tolerance).
+        """
+        if self.method == "faces":
+            return int(self.budget or 0)
         return self.overhead_simulations + self.planned_evaluations
 
     @staticmethod
@@ -325,6 +352,14 @@ class TubeSettings(ResolvedModel):
         """
         parameters = _check_parameters(model, job)
         altitudes = resolve_altitudes(model, job.altitudes_m, parameters)
+        method = job.method
+        if method is None:
+            method = "moead" if any(getattr(job, f) is not None for f in MOEAD_FIELDS) else DEFAULT_TUBE_METHOD
+        if method == "faces":
+            return TubeSettings._resolve_faces(model, job, parameters, altitudes, default_budget)
+        if job.tolerance_m is not None:
+            raise CaseError.of([Problem(("tolerance_m",), "only the faces method reads tolerance_m; drop it or "
+                                        "set method to faces")])  # fmt: skip
         defaulted = job.budget is None and job.population is None and job.generations is None
         if defaulted and default_budget is not None:
             job = job.model_copy(update={"budget": default_budget})
@@ -359,7 +394,7 @@ class TubeSettings(ResolvedModel):
         if defaulted and note:
             note = f"default {note}"
         return TubeSettings(
-            method=DEFAULT_TUBE_METHOD if job.method is None else job.method,
+            method="moead",
             altitudes_m=altitudes,
             parameters=parameters,
             population=pop,
@@ -375,6 +410,65 @@ class TubeSettings(ResolvedModel):
             budget_note=note,
             zones=job.zones,
         )
+
+    @staticmethod
+    def _resolve_faces(
+        model: DescentModel,
+        job: JobSettings,
+        parameters: tuple[str, ...],
+        altitudes: tuple[float, ...],
+        default_budget: int | None,
+    ) -> TubeSettings:
+        """The faces method's settings: budget, tolerance, checks; the MOEA/D fields are refused."""
+        from app.engine.reach.faces import base_nodes
+
+        problems = [
+            Problem((f,), f"{f} is a setting of the moead method; the faces method has none (set method to moead)")
+            for f in MOEAD_FIELDS
+            if getattr(job, f) is not None
+        ]
+        if len(parameters) < 2:
+            problems.append(
+                Problem(("parameters",), f"the faces method needs at least 2 parameters, got {len(parameters)} "
+                        "(a single parameter's image is a curve; use method moead)")
+            )  # fmt: skip
+        seed = DEFAULT_SEED if job.seed is None else job.seed
+        mc_n = DEFAULT_MONTECARLO_N if job.n is None else job.n
+        if not _MC_N.contains(mc_n):
+            problems.append(Problem(("n",), _MC_N.problem(mc_n)))
+        if problems:
+            raise CaseError.of(problems)
+        budget = job.budget
+        note = ""
+        if budget is None:
+            budget = DEFAULT_FACES_BUDGET if default_budget is None else min(DEFAULT_FACES_BUDGET, default_budget)
+            note = f"default budget {budget}"
+        mc_seed = job.mc_seed
+        if mc_seed is None:
+            mc_seed = int(np.random.SeedSequence([seed, 0x4D43]).generate_state(1)[0])
+        settings = TubeSettings(
+            method="faces",
+            altitudes_m=altitudes,
+            parameters=parameters,
+            budget=budget,
+            seed=seed,
+            mc_n=mc_n,
+            mc_seed=mc_seed,
+            n_angles=DEFAULT_N_ANGLES if job.n_angles is None else job.n_angles,
+            budget_note=note,
+            zones=job.zones,
+            tolerance_m=DEFAULT_TOLERANCE_M if job.tolerance_m is None else float(job.tolerance_m),
+        )
+        minimum = settings.overhead_simulations + base_nodes(len(parameters))
+        if budget < minimum:
+            raise CaseError(
+                "budget",
+                f"{budget} simulations cannot trace {len(parameters)} parameters with the faces method: at least "
+                f"{minimum} are needed ({base_nodes(len(parameters))} for the base mesh of the box's 2-faces, "
+                f"{settings.overhead_simulations} for the nominal runs, the interior check and the Monte Carlo "
+                "check)",
+            )
+        return settings
 
     @staticmethod
     def from_job(model: DescentModel, job: Mapping[str, Any] | JobSettings | None = None) -> TubeSettings:
