@@ -34,6 +34,10 @@ IntArray = NDArray[np.int64]
 
 #: Holes smaller than this are floating-point seams between faces, not unreachable pockets, m^2.
 MIN_HOLE_M2 = 1.0
+#: Gaps narrower than twice this are closed (a morphological closing), metres: a box whose two
+#: faces map to the same line (a wind direction of +-180 degrees) leaves a slit of rounding width
+#: between their images, which would open a hole to the outside.
+SEAM_M = 1e-3
 
 
 class MeshView:
@@ -153,6 +157,8 @@ def _tidy(region: Any, orient: Any) -> Any:
     """Only polygons, exteriors counter-clockwise and holes clockwise (RFC 7946), seams dropped."""
     import shapely
 
+    if not region.is_empty:
+        region = shapely.buffer(shapely.buffer(region, SEAM_M, join_style="mitre"), -SEAM_M, join_style="mitre")
     parts = [g for g in shapely.get_parts(region) if isinstance(g, shapely.Polygon) and g.area > 0.0]
     out = []
     for p in parts:
