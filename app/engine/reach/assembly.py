@@ -24,6 +24,10 @@ from app.engine.tube import Ring, Tube, hull_area_m2, inside_share, ring_from_po
 if TYPE_CHECKING:
     from app.engine.montecarlo import MonteCarloResult
 
+#: Altitude levels of a faces tube's slider grid (``kind: "ring_level"``): 500 m apart over the
+#: paper's 9 to 1 km.
+LEVELS = 17
+
 
 @dataclass(frozen=True)
 class AltitudeMetrics:
@@ -205,6 +209,40 @@ class TubeResult:
         }
         return dict(with_crossing_utc(doc, self.deployment_utc))
 
+    def _level_features(self, ll: Any) -> list[dict[str, Any]]:
+        """The region on a fine altitude grid between the job altitudes, for the map's slider.
+
+        ``kind: "ring_level"``, one per level (``LEVELS`` of them, the job altitudes among them), each
+        traced from the mesh with every node moved linearly in altitude (:meth:`RegionTube.ring_at`):
+        a shape that splits or opens a hole between two rings does so on these levels too, which
+        vertex-by-vertex blending of two polygons cannot do.
+        """
+        assert isinstance(self.tube, RegionTube)
+        alts = self.tube.altitudes_m
+        if len(alts) < 2:
+            return []
+        levels = np.unique(np.r_[np.linspace(alts[0], alts[-1], LEVELS), alts])
+        out = []
+        for h in levels[::-1]:
+            region = self.tube.ring_at(float(h))
+            if region.geometry.is_empty:
+                continue
+            out.append(
+                {
+                    "type": "Feature",
+                    "geometry": _region_geometry(region, ll),
+                    "properties": {
+                        "kind": "ring_level",
+                        "altitude_m": round(float(h), 3),
+                        "area_m2": round(region.area_m2, 1),
+                        "n_parts": region.n_parts,
+                        "n_holes": region.n_holes,
+                        "computed": bool(np.any(np.isclose(h, alts))),
+                    },
+                }
+            )
+        return out
+
     def _metric(self, altitude_m: float) -> AltitudeMetrics:
         for m in self.altitude_metrics:
             if m.altitude_m == altitude_m:
@@ -254,6 +292,8 @@ class TubeResult:
             if self.live is not None:
                 props.update(self.live.window_properties(h))
             features.append({"type": "Feature", "geometry": geometry, "properties": props})
+        if isinstance(self.tube, RegionTube):
+            features.extend(self._level_features(ll))
         e, n, h_m = self.nominal_east_m, self.nominal_north_m, self.nominal_altitude_m
         step = max(1, math.ceil(len(e) / 500))
         keep = np.unique(np.r_[np.arange(0, len(e), step), len(e) - 1])
