@@ -3,9 +3,35 @@
 Four zones are laid around CE-5's landing cloud (a reference Monte Carlo of --ref runs, default
 100,000): a square on the nominal landing, a strip east of it, a box in the cloud's tail and one
 beyond it. Then --seeds Monte Carlo runs of --n landings each (default 20 x 2,000, the tube's
-check) estimate each zone's probability with its 95 % Wilson interval, exactly as a job reports it
-(``app.engine.live``). The requirement (issue 14): the reference probability lies inside the
-interval in at least 19 of 20 seeds, for every zone.
+check) estimate each zone's probability with its exact 95 % Clopper-Pearson interval, exactly as a
+job reports it (``app.engine.live``, through ``live_outputs``; samples = runs that landed). The
+requirement (issue 14): the reference probability lies inside the seed's interval in at least 19
+of 20 seeds, for every zone.
+
+What is judged. The interval under test is the seed's: it claims to hold the true p with at least
+95 % probability. The true p is unknown; the reference estimate p_ref stands in for it. The reference
+draws its samples from seed 10,000, the seeds from 0..19: independent numpy streams (SeedSequence),
+no run shared, so the reference's error is independent of each seed's.
+
+How the reference's own error is handled. Its standard error is sqrt(n / ref) = 0.14 of a seed's
+(with the defaults: 2,000 vs 100,000 runs), so the spread of seed estimate minus p_ref is sqrt(1 + 0.02) that of the
+seed estimate minus the true p: under a normal approximation, a 95 % interval's hit rate on p_ref
+is 94.8 % instead of 95 % (P(|Z| < 1.96 / sqrt(1.02))). The exact interval is conservative by more
+than that at these n (its hit rate is 95-99 %), so the criterion is kept as the issue states it:
+p_ref inside the seed's interval, neither the interval nor p_ref widened for the reference's error
+(overlapping two intervals would be a much weaker test). What the reference's error could do is
+reported per zone instead: ``reference_ci`` (the reference's own 95 % interval), and the exact
+binomial hit rate of a seed interval on p_ref, computed with the seeds' sample count n,
+
+    hit(q) = sum over k of Binom(k; n, q) [lo(k) <= p_ref <= hi(k)],
+
+at q = p_ref (``hit_rate_at_reference``: the truth equal to the reference) and at q = either end of
+the reference's interval (``hit_rate_truth_at_reference_ci``: the truth as far off as the reference
+plausibly is). All seeds are judged against the one reference, so its error is shared by them (a
+miss in one seed is not independent of a miss in another); these rates say how much that matters.
+And even an interval of exactly 95 % passes "19 of 20" only with probability 0.74
+(0.95^20 + 20 x 0.05 x 0.95^19): ``pass_probability`` is P(at least 19 of 20 seeds) at
+``hit_rate_at_reference``, the chance this run had of passing.
 
 Usage: python bench/zones.py [--ref 100000] [--n 2000] [--seeds 20]
 """
@@ -16,6 +42,7 @@ import argparse
 import json
 import os
 import time
+from collections import Counter
 from typing import Any
 
 import numpy as np
@@ -39,8 +66,11 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=20)
     args = parser.parse_args()
 
+    from scipy.stats import binom
+
     from app.engine import load_case
     from app.engine.live.outputs import live_outputs
+    from app.engine.live.zones import clopper_pearson_interval
     from app.engine.montecarlo import run_montecarlo
     from app.spec.zones import ZoneCollection
 
@@ -67,6 +97,7 @@ def main() -> None:
 
     covered = {name: 0 for name in boxes}
     widths: dict[str, list[float]] = {name: [] for name in boxes}
+    sample_counts: list[int] = []
     t0 = time.perf_counter()
     for seed in range(args.seeds):
         mc = run_montecarlo(case, args.n, [ground], seed=seed)
@@ -77,8 +108,31 @@ def main() -> None:
             assert p_ref is not None
             covered[z.name] += int(lo <= p_ref <= hi)
             widths[z.name].append(hi - lo)
+            sample_counts.append(z.n_samples)
     runs_s = time.perf_counter() - t0
     need = int(np.ceil(0.95 * args.seeds))
+
+    # Exact hit rates of a seed's interval on p_ref (see the module docstring); with the seeds'
+    # sample count (the most common one, should some seed have lost runs).
+    n_seed = Counter(sample_counts).most_common(1)[0][0]
+    ks = np.arange(n_seed + 1)
+    bounds = np.array([clopper_pearson_interval(int(k), n_seed) for k in ks])
+
+    def hit_rate(p_ref: float, q: float) -> float:
+        inside = (bounds[:, 0] <= p_ref) & (p_ref <= bounds[:, 1])
+        return float(binom.pmf(ks[inside], n_seed, q).sum())
+
+    diagnostics: dict[str, dict[str, Any]] = {}
+    for name in boxes:
+        p_ref = reference[name].probability
+        ci_ref = reference[name].probability_ci
+        assert p_ref is not None and ci_ref is not None
+        at_ref = hit_rate(p_ref, p_ref)
+        diagnostics[name] = {
+            "hit_rate_at_reference": round(at_ref, 4),
+            "hit_rate_truth_at_reference_ci": [round(hit_rate(p_ref, q), 4) for q in ci_ref],
+            "pass_probability": round(float(binom.sf(need - 1, args.seeds, at_ref)), 3),
+        }
     print(
         json.dumps(
             {
@@ -87,12 +141,15 @@ def main() -> None:
                 "reference_runs": args.ref,
                 "runs_per_seed": args.n,
                 "seeds": args.seeds,
+                "interval": "exact (Clopper-Pearson) 95 %",
+                "seed_sample_counts": sorted(set(sample_counts)),
                 "zones": {
                     name: {
                         "reference_probability": reference[name].probability,
                         "reference_ci": reference[name].probability_ci,
                         "seeds_covering": covered[name],
                         "mean_ci_width": round(float(np.mean(widths[name])), 5),
+                        **diagnostics[name],
                     }
                     for name in boxes
                 },

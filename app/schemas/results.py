@@ -75,7 +75,7 @@ class ZoneProperties(_Open):
     reachable: bool | None = Field(description="The ground ring intersects the zone (null without a ground ring).")
     altitudes_m: list[float] = Field(description="Ring altitudes whose ring intersects the zone.")
     probability: float | None = Field(description="Share of the Monte Carlo landings inside the zone.")
-    probability_ci: list[float] | None = Field(description="Its 95 % Wilson score interval.")
+    probability_ci: list[float] | None = Field(description="Its exact 95 % Clopper-Pearson interval.")
     n_samples: int = Field(description="Monte Carlo landings (failed runs are not samples).")
     closest_m: float | None = Field(description="Distance from the ground ring when not reachable, m.")
 

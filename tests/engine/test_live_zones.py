@@ -1,5 +1,5 @@
-"""Hazard zones: reachability, altitudes passed over, landing probability with its Wilson interval, and
-closest approach, on geometry whose answer is known."""
+"""Hazard zones: reachability, altitudes passed over, landing probability with its exact
+(Clopper-Pearson) interval, and closest approach, on geometry whose answer is known."""
 
 from __future__ import annotations
 
@@ -12,23 +12,78 @@ import shapely
 from shapely.geometry import Point, Polygon, box
 
 from app.engine import MapParameter
-from app.engine.live.zones import lonlat_to_local, wilson_interval, zone_reports
+from app.engine.live.zones import clopper_pearson_interval, lonlat_to_local, zone_reports
 from app.engine.reach import LinearMap, TubeSettings, compute_tube
 from app.spec.zones import ZoneCollection
 
 
-def test_wilson_interval_known_values_and_coverage() -> None:
-    lo, hi = wilson_interval(0, 10)
-    assert lo == 0.0 and hi == pytest.approx(0.2775, abs=1e-4)
-    lo, hi = wilson_interval(5, 10)
-    assert (lo, hi) == (pytest.approx(0.2366, abs=1e-4), pytest.approx(0.7634, abs=1e-4))
-    assert all(math.isnan(v) for v in wilson_interval(0, 0))
-    assert wilson_interval(0, 300)[0] == 0.0 and wilson_interval(300, 300)[1] == 1.0  # exact, not rounded
-    # Coverage near the edge, where the normal interval fails: p = 2 %, n = 500.
-    rng = np.random.default_rng(0)
-    ks = rng.binomial(500, 0.02, size=4000)
-    inside = [lo <= 0.02 <= hi for lo, hi in (wilson_interval(int(k), 500) for k in ks)]
-    assert 0.93 <= float(np.mean(inside)) <= 0.975
+def test_clopper_pearson_known_values_and_edges() -> None:
+    # k = 0: the upper bound solves (1 - p)^n = 0.025; k = n: the lower bound solves p^n = 0.025.
+    lo, hi = clopper_pearson_interval(0, 10)
+    assert lo == 0.0 and hi == pytest.approx(1 - 0.025 ** (1 / 10), rel=1e-9)  # 0.30850
+    lo, hi = clopper_pearson_interval(10, 10)
+    assert hi == 1.0 and lo == pytest.approx(0.025 ** (1 / 10), rel=1e-9)  # 0.69150
+    # k = 1: the lower bound solves 1 - (1 - p)^n = 0.025 (the far zone's case: n = 2,000).
+    lo, hi = clopper_pearson_interval(1, 2000)
+    assert lo == pytest.approx(1 - 0.975 ** (1 / 2000), rel=1e-9)  # 1.266e-5
+    assert lo < 8e-5 < hi  # the p Wilson's k = 1 lower bound lay above
+    # Published: 5 of 10 gives (0.1871, 0.8129) (e.g. Clopper & Pearson 1934 tables; R binom.test).
+    lo, hi = clopper_pearson_interval(5, 10)
+    assert (lo, hi) == (pytest.approx(0.187086, abs=1e-6), pytest.approx(0.812914, abs=1e-6))
+    assert all(math.isnan(v) for v in clopper_pearson_interval(0, 0))
+    assert clopper_pearson_interval(0, 300)[0] == 0.0 and clopper_pearson_interval(300, 300)[1] == 1.0  # exact
+    with pytest.raises(ValueError):
+        clopper_pearson_interval(11, 10)
+    with pytest.raises(ValueError):
+        clopper_pearson_interval(-1, 10)
+
+
+def test_clopper_pearson_is_monotone_and_holds_its_estimate() -> None:
+    for n in (1, 7, 50, 2000):
+        bounds = np.array([clopper_pearson_interval(k, n) for k in range(n + 1)])
+        lo, hi = bounds[:, 0], bounds[:, 1]
+        assert np.all(np.diff(lo) > 0) and np.all(np.diff(hi) > 0)  # strictly increasing in k
+        assert np.all(lo <= np.arange(n + 1) / n) and np.all(np.arange(n + 1) / n <= hi)
+        assert np.all((lo >= 0) & (hi <= 1) & (lo < hi))
+        # Symmetric: k and n - k give mirrored intervals.
+        assert np.allclose(lo, 1 - hi[::-1], rtol=0, atol=1e-12)
+    # A higher confidence widens the interval on both sides.
+    for k, n in ((0, 10), (3, 40), (1, 2000), (1000, 2000)):
+        lo90, hi90 = clopper_pearson_interval(k, n, 0.90)
+        lo95, hi95 = clopper_pearson_interval(k, n)
+        lo99, hi99 = clopper_pearson_interval(k, n, 0.99)
+        assert lo99 <= lo95 <= lo90 and hi90 < hi95 < hi99
+        assert (lo99 < lo95 < lo90) or k == 0
+
+
+@pytest.mark.parametrize(("p", "n"), [(1e-4, 2000), (8e-5, 2000), (0.02, 500), (0.5, 2000), (0.9995, 2000), (0.3, 7)])
+def test_clopper_pearson_coverage_on_simulated_binomials(p: float, n: int) -> None:
+    # Binomial draws at a known p: the share of intervals holding p is at least 95 %, give or take
+    # the draws' own Monte Carlo error (20,000 draws: standard error 0.15 points; allow 4 of them).
+    draws = 20_000
+    ks = np.random.default_rng(14).binomial(n, p, size=draws)
+    uniq, counts = np.unique(ks, return_counts=True)
+    covered = sum(c for k, c in zip(uniq, counts, strict=True) if _holds(int(k), n, p))
+    tolerance = 4 * math.sqrt(0.95 * 0.05 / draws)
+    assert covered / draws >= 0.95 - tolerance
+
+
+def _holds(k: int, n: int, p: float) -> bool:
+    lo, hi = clopper_pearson_interval(k, n)
+    return lo <= p <= hi
+
+
+def test_clopper_pearson_exact_coverage_over_p() -> None:
+    # The exact coverage sum_k Binom(k; n, p) [p in CI(k)] is at least 95 % at every p (this is
+    # where the Wilson interval failed: about 85 % at p = 8e-5, n = 2,000).
+    from scipy.stats import binom
+
+    for n in (20, 2000):
+        bounds = np.array([clopper_pearson_interval(k, n) for k in range(n + 1)])
+        ks = np.arange(n + 1)
+        for p in np.r_[np.geomspace(1e-5, 0.5, 60), 1 - np.geomspace(1e-5, 0.5, 30)]:
+            inside = (bounds[:, 0] <= p) & (p <= bounds[:, 1])
+            assert float(binom.pmf(ks[inside], n, p).sum()) >= 0.95 - 1e-9, (n, p)
 
 
 def test_zone_reports_on_circles_and_squares() -> None:

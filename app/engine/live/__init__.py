@@ -7,15 +7,15 @@ built by :mod:`app.engine.live.features`. See docs/live.md.
 
 from app.engine.live.hdr import HDR_LEVELS, ProbabilityRegion, highest_density_regions
 from app.engine.live.windows import TimeWindow, time_window
-from app.engine.live.zones import ZoneReport, wilson_interval, zone_reports
+from app.engine.live.zones import ZoneReport, clopper_pearson_interval, zone_reports
 
 __all__ = [
     "HDR_LEVELS",
     "ProbabilityRegion",
     "TimeWindow",
     "ZoneReport",
+    "clopper_pearson_interval",
     "highest_density_regions",
     "time_window",
-    "wilson_interval",
     "zone_reports",
 ]

@@ -7,9 +7,11 @@ For each named zone (a polygon: a village, a road's corridor, a lake):
 * ``altitudes_m``: the ring altitudes whose ring intersects the zone, and ``altitude_ranges_m``, the
   altitude intervals over which the tube (interpolated between its rings every ``PASS_STEP_M``)
   passes over it;
-* ``probability``: the share of Monte Carlo landings inside the zone, with its 95 % Wilson score
-  interval (Wilson 1927; it keeps its coverage near 0 and 1, where the normal interval collapses to
-  a point) and the sample count (runs that landed; failed runs are not samples);
+* ``probability``: the share of Monte Carlo landings inside the zone, with its exact 95 %
+  Clopper-Pearson interval (Clopper & Pearson 1934: the binomial tails inverted through the beta
+  quantiles, so its coverage is at least 95 % for every true p, also at the p ~ 1e-4 of a zone at the
+  cloud's edge, where Wilson's lower bound at k = 1 already lies above p) and the sample count (runs
+  that landed; failed runs are not samples);
 * ``closest_m``: when not reachable, the distance from the ground ring to the zone, metres.
 
 Everything in local east/north metres; zones given in WGS84 are brought to the frame by
@@ -29,26 +31,47 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 LonLat = Callable[[FloatArray, FloatArray], tuple[FloatArray, FloatArray]]
 
-#: Normal quantile of a two-sided 95 % interval.
-Z_95 = 1.959963984540054
+#: Confidence level of the zones' probability interval.
+CONFIDENCE = 0.95
 #: Altitude step at which the interpolated tube is tested against each zone, m.
 PASS_STEP_M = 50.0
 
-__all__ = ["PASS_STEP_M", "Z_95", "ZoneReport", "lonlat_to_local", "wilson_interval", "zone_polygons_m", "zone_reports"]
+__all__ = [
+    "CONFIDENCE",
+    "PASS_STEP_M",
+    "ZoneReport",
+    "clopper_pearson_interval",
+    "lonlat_to_local",
+    "zone_polygons_m",
+    "zone_reports",
+]
 
 
-def wilson_interval(k: int, n: int, z: float = Z_95) -> tuple[float, float]:
-    """Wilson score interval of a binomial proportion k / n; (nan, nan) for n = 0."""
+def clopper_pearson_interval(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """Exact (Clopper-Pearson) two-sided interval of a binomial proportion k / n.
+
+    The lower bound is the p at which P(X >= k) = (1 - confidence) / 2, the upper the p at which
+    P(X <= k) = (1 - confidence) / 2, read off the beta quantiles: lower = Beta(k, n - k + 1) at
+    alpha / 2, upper = Beta(k + 1, n - k) at 1 - alpha / 2. At k = 0 the lower bound is 0, at k = n the
+    upper is 1 (exactly). Its coverage is at least ``confidence`` for every true p (conservative,
+    most so near 0 and 1). (nan, nan) for n = 0.
+
+    Raises
+    ------
+    ValueError
+        k outside 0..n, or confidence not in (0, 1).
+    """
     if n <= 0:
         return (math.nan, math.nan)
-    p = k / n
-    z2 = z * z
-    denom = 1.0 + z2 / n
-    centre = (p + z2 / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / denom
-    # At k = 0 (k = n) the bound is exactly 0 (1); computed, it is off by a rounding error.
-    lo = 0.0 if k == 0 else max(0.0, centre - half)
-    hi = 1.0 if k == n else min(1.0, centre + half)
+    if not 0 <= k <= n:
+        raise ValueError(f"k = {k} is not within 0..n = {n}")
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence = {confidence} is not within (0, 1)")
+    from scipy.stats import beta
+
+    tail = 0.5 * (1.0 - confidence)
+    lo = 0.0 if k == 0 else float(beta.ppf(tail, k, n - k + 1))
+    hi = 1.0 if k == n else float(beta.ppf(1.0 - tail, k + 1, n - k))
     return (lo, hi)
 
 
@@ -75,7 +98,7 @@ class ZoneReport:
             "altitude_ranges_m": [list(r) for r in self.altitude_ranges_m],
             "probability": self.probability,
             "probability_ci": None if self.probability_ci is None else list(self.probability_ci),
-            "probability_method": "Monte Carlo landings inside the zone; 95 % Wilson score interval",
+            "probability_method": "Monte Carlo landings inside the zone; exact 95 % Clopper-Pearson interval",
             "n_samples": self.n_samples,
             "n_inside": self.n_inside,
             "closest_m": None if self.closest_m is None else round(self.closest_m, 1),
@@ -184,7 +207,7 @@ def zone_reports(
             k = int(np.count_nonzero(shapely.contains_xy(zone, e, n)))
             total = int(e.size)
             prob: float | None = k / total if total else None
-            ci = wilson_interval(k, total) if total else None
+            ci = clopper_pearson_interval(k, total) if total else None
         else:
             k, total, prob, ci = 0, 0, None, None
         reports.append(
