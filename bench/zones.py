@@ -14,14 +14,16 @@ draws its samples from seed 10,000, the seeds from 0..19: independent numpy stre
 no run shared, so the reference's error is independent of each seed's.
 
 How the reference's own error is handled. Its standard error is sqrt(n / ref) = 0.14 of a seed's
-(with the defaults: 2,000 vs 100,000 runs), so the spread of seed estimate minus p_ref is sqrt(1 + 0.02) that of the
-seed estimate minus the true p: under a normal approximation, a 95 % interval's hit rate on p_ref
-is 94.8 % instead of 95 % (P(|Z| < 1.96 / sqrt(1.02))). The exact interval is conservative by more
-than that at these n (its hit rate is 95-99 %), so the criterion is kept as the issue states it:
-p_ref inside the seed's interval, neither the interval nor p_ref widened for the reference's error
-(overlapping two intervals would be a much weaker test). What the reference's error could do is
-reported per zone instead: ``reference_ci`` (the reference's own 95 % interval), and the exact
-binomial hit rate of a seed interval on p_ref, computed with the seeds' sample count n,
+(with the defaults: 2,000 vs 100,000 runs), so the spread of seed estimate minus p_ref is sqrt(1.02)
+that of the seed estimate minus the true p: under a normal approximation, a 95 % interval's hit rate
+on p_ref is 94.8 % instead of 95 % (P(|Z| < 1.96 / sqrt(1.02))). That is small beside the seeds' own
+binomial luck, and the exact interval's conservatism offsets it where p is small (its hit rate is
+96-99 % for the tail and far boxes, but only 95.1-95.2 % for the two zones at p ~ 0.15-0.23, where
+it is nearly exact). The criterion is kept as the issue states it: p_ref inside the seed's interval,
+neither the interval nor p_ref widened for the reference's error (overlapping two intervals would be
+a much weaker test). What the reference's error could do is reported per zone instead:
+``reference_ci`` (the reference's own 95 % interval), and the exact binomial hit rate of a seed
+interval on p_ref, computed with the seeds' sample count n,
 
     hit(q) = sum over k of Binom(k; n, q) [lo(k) <= p_ref <= hi(k)],
 
@@ -31,7 +33,9 @@ plausibly is). All seeds are judged against the one reference, so its error is s
 miss in one seed is not independent of a miss in another); these rates say how much that matters.
 And even an interval of exactly 95 % passes "19 of 20" only with probability 0.74
 (0.95^20 + 20 x 0.05 x 0.95^19): ``pass_probability`` is P(at least 19 of 20 seeds) at
-``hit_rate_at_reference``, the chance this run had of passing.
+``hit_rate_at_reference``, the chance this run had of passing. The seeds are fixed (0..19), so a run
+repeats its verdict; ``misses`` lists the seeds whose interval missed p_ref, with k and on which side
+p_ref lay (misses all on one side would point to a bias rather than to chance).
 
 Usage: python bench/zones.py [--ref 100000] [--n 2000] [--seeds 20]
 """
@@ -97,6 +101,7 @@ def main() -> None:
 
     covered = {name: 0 for name in boxes}
     widths: dict[str, list[float]] = {name: [] for name in boxes}
+    misses: dict[str, list[dict[str, Any]]] = {name: [] for name in boxes}
     sample_counts: list[int] = []
     t0 = time.perf_counter()
     for seed in range(args.seeds):
@@ -107,6 +112,9 @@ def main() -> None:
             p_ref = reference[z.name].probability
             assert p_ref is not None
             covered[z.name] += int(lo <= p_ref <= hi)
+            if not lo <= p_ref <= hi:
+                side = "reference below" if p_ref < lo else "reference above"
+                misses[z.name].append({"seed": seed, "k": z.n_inside, "ci": [lo, hi], "side": side})
             widths[z.name].append(hi - lo)
             sample_counts.append(z.n_samples)
     runs_s = time.perf_counter() - t0
@@ -150,6 +158,7 @@ def main() -> None:
                         "seeds_covering": covered[name],
                         "mean_ci_width": round(float(np.mean(widths[name])), 5),
                         **diagnostics[name],
+                        "misses": misses[name],
                     }
                     for name in boxes
                 },
