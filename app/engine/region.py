@@ -191,6 +191,33 @@ def _tidy(region: Any, orient: Any) -> Any:
     return out[0] if len(out) == 1 else shapely.MultiPolygon(out)
 
 
+def minkowski_segments(region: Any, half_vectors_m: FloatArray) -> Any:
+    """The region swept by centred segments: region + sum_k [-g_k, +g_k], metres.
+
+    For one segment S and any s0 in it, A + S = (A + s0) united with (boundary of A) + S, since a
+    path in S from s0 to a point's own offset leaves A only through its boundary; the boundary
+    swept by S is the union of one parallelogram per boundary edge. Holes are swept too, so a hole
+    narrower than the segment closes, as it should.
+    """
+    import shapely
+    from shapely import affinity
+    from shapely.geometry.polygon import orient
+
+    out = region
+    for g in np.asarray(half_vectors_m, dtype=np.float64).reshape(-1, 2):
+        if out.is_empty or not np.hypot(*g) > 0.0:
+            continue
+        edges = []
+        for p in shapely.get_parts(out):
+            for ring in (p.exterior, *p.interiors):
+                c = np.asarray(ring.coords, dtype=np.float64)
+                edges.append(np.stack([c[:-1] - g, c[1:] - g, c[1:] + g, c[:-1] + g, c[:-1] - g], axis=1))
+        para = shapely.polygons(np.concatenate(edges)) if edges else np.zeros(0, dtype=object)
+        para = para[shapely.area(para) > 0.0]
+        out = shapely.union_all(np.r_[np.array([affinity.translate(out, -g[0], -g[1])], dtype=object), para])
+    return _tidy(out, orient) if out is not region else region
+
+
 @dataclass(frozen=True)
 class Region:
     """The reachable set at one altitude, any shape: a Polygon or MultiPolygon (with holes), metres.
@@ -309,6 +336,10 @@ class RegionTube:
         O^H at those altitudes.
     regions : tuple of Region
         At ``altitudes_m``.
+    shifts_m : (K, A, 2) array
+        Half vectors of the parameters that only translate the crossing (see
+        :func:`app.engine.reach.faces.translation_parameters`), per altitude: the mesh's image is swept
+        by them (:func:`minkowski_segments`).
     """
 
     view: MeshView = field(repr=False)
@@ -318,6 +349,7 @@ class RegionTube:
     origins_east_m: FloatArray = field(repr=False)
     origins_north_m: FloatArray = field(repr=False)
     regions: tuple[Region, ...] = field(repr=False)
+    shifts_m: FloatArray = field(repr=False, default_factory=lambda: np.zeros((0, 0, 2)))
 
     @staticmethod
     def build(
@@ -327,17 +359,25 @@ class RegionTube:
         north_m: FloatArray,
         origins_east_m: Sequence[float],
         origins_north_m: Sequence[float],
+        shifts_m: FloatArray | None = None,
     ) -> RegionTube:
         """Sort by increasing altitude and trace the region at each."""
         order = np.argsort(np.asarray(altitudes_m, dtype=np.float64))
         alts = tuple(float(altitudes_m[k]) for k in order)
         e, n = np.asarray(east_m)[:, order], np.asarray(north_m)[:, order]
         oe, on = np.asarray(origins_east_m)[order], np.asarray(origins_north_m)[order]
+        sh = np.zeros((0, len(alts), 2)) if shifts_m is None else np.asarray(shifts_m, dtype=np.float64)[:, order]
         regions = tuple(
-            Region(h, float(oe[a]), float(on[a]), mesh_region(view, e[:, a], n[:, a]), int(np.isfinite(e[:, a]).sum()))
+            Region(
+                h,
+                float(oe[a]),
+                float(on[a]),
+                minkowski_segments(mesh_region(view, e[:, a], n[:, a]), sh[:, a]),
+                int(np.isfinite(e[:, a]).sum()),
+            )
             for a, h in enumerate(alts)
         )
-        return RegionTube(view, alts, e, n, oe, on, regions)
+        return RegionTube(view, alts, e, n, oe, on, regions, sh)
 
     @property
     def rings(self) -> tuple[Region, ...]:
@@ -366,4 +406,5 @@ class RegionTube:
         n = (1 - w) * self.north_m[:, k] + w * self.north_m[:, k + 1]
         oe = (1 - w) * self.origins_east_m[k] + w * self.origins_east_m[k + 1]
         on = (1 - w) * self.origins_north_m[k] + w * self.origins_north_m[k + 1]
-        return Region(h, float(oe), float(on), mesh_region(self.view, e, n), 0)
+        sh = (1 - w) * self.shifts_m[:, k] + w * self.shifts_m[:, k + 1] if len(self.shifts_m) else self.shifts_m
+        return Region(h, float(oe), float(on), minkowski_segments(mesh_region(self.view, e, n), sh), 0)

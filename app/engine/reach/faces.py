@@ -46,6 +46,21 @@ if TYPE_CHECKING:
 BASE_CELLS = 2
 #: Most refinement rounds (each one batch); the lattice allows 12 splits below the base cell.
 MAX_ROUNDS = 24
+#: Parameters that move the whole descent sideways: the atmosphere and the wind depend on altitude
+#: only, so their effect on every crossing is a translation, the same at every point of the box.
+#: They are not meshed: the mesh's image is swept by their segments (a Minkowski sum, exact for a
+#: translation), which takes a dimension off the box (CE-5: 5 meshed parameters, not 6). Each is
+#: checked before use (:func:`translation_parameters`) and meshed like any other if it fails.
+TRANSLATION_PARAMETERS = ("east_offset_m", "north_offset_m", "state_east_m", "state_north_m")
+#: How far the midpoint of a translation's two ends may lie from the nominal crossing, metres: the
+#: engine's own error (adaptive steps; about 0.05 m on a landing against a converged run). CE-5's
+#: +-300 m east offset measures 3 mm.
+TRANSLATION_TOLERANCE_M = 0.05
+
+
+def translation_count(parameters: Sequence[str]) -> int:
+    """How many of the job's parameters are candidate translations (each costs two checking runs)."""
+    return sum(1 for n in parameters if n in TRANSLATION_PARAMETERS)
 
 
 def base_nodes(d: int, base_cells: int = BASE_CELLS) -> int:
@@ -281,6 +296,52 @@ def _deviation(run: FacesRun, node: int, around: tuple[int, ...]) -> float:
     return float(dev.max()) if np.all(np.isfinite(dev)) else math.inf
 
 
+def translation_parameters(
+    model: DescentModel,
+    names: Sequence[str],
+    parameters: Sequence[str],
+    altitudes_m: Sequence[float],
+    origin_east_m: FloatArray,
+    origin_north_m: FloatArray,
+) -> tuple[list[str], list[str], FloatArray]:
+    """Split the job's parameters into meshed ones and translations, with each translation's half vector.
+
+    A candidate (:data:`TRANSLATION_PARAMETERS`) is simulated at -h and +h (its half width): its
+    half vector at each altitude is half the difference, and it is taken as a translation when both
+    runs succeed and their midpoint is the nominal crossing within ``TRANSLATION_TOLERANCE_M`` at
+    every altitude. At least two parameters stay meshed.
+
+    Returns
+    -------
+    meshed, translations : lists of names (job order)
+    half_vectors_m : (K, A, 2) array
+    """
+    candidates = [n for n in parameters if n in TRANSLATION_PARAMETERS]
+    if not candidates:
+        return list(parameters), [], np.zeros((0, len(altitudes_m), 2))
+    U = np.zeros((2 * len(candidates), len(names)))
+    for k, name in enumerate(candidates):
+        c = list(names).index(name)
+        hw = float(model.uncertainty[c].half_width)
+        U[2 * k, c], U[2 * k + 1, c] = -hw, hw
+    east, north, failed = _simulate(model, U, altitudes_m)
+    keep: list[str] = []
+    vectors = []
+    for k, name in enumerate(candidates):
+        lo, hi = 2 * k, 2 * k + 1
+        if failed[lo] or failed[hi]:
+            continue
+        mid = np.hypot(0.5 * (east[lo] + east[hi]) - origin_east_m, 0.5 * (north[lo] + north[hi]) - origin_north_m)
+        if np.all(np.isfinite(mid)) and float(mid.max()) <= TRANSLATION_TOLERANCE_M:
+            keep.append(name)
+            vectors.append(np.column_stack([0.5 * (east[hi] - east[lo]), 0.5 * (north[hi] - north[lo])]))
+    while len(parameters) - len(keep) < 2 and keep:
+        keep.pop()
+        vectors.pop()
+    meshed = [n for n in parameters if n not in keep]
+    return meshed, keep, np.array(vectors).reshape(len(keep), len(altitudes_m), 2)
+
+
 def interior_check(
     model: DescentModel,
     tube: RegionTube,
@@ -339,22 +400,25 @@ def compute_faces_tube(
     east0, north0, failed0 = _simulate(case, np.zeros((1, len(names))), alts)
     if failed0[0] or not (np.all(np.isfinite(east0[0])) and np.all(np.isfinite(north0[0]))):
         raise CaseError("case", "the nominal descent (u = 0) failed or did not cross every job altitude")
+    meshed, shifted, shifts = translation_parameters(case, names, settings.parameters, alts, east0[0], north0[0])
+    mesh_columns = [names.index(n) for n in meshed]
     mesh_share = 0.6 if settings.mc_n > 0 else 0.95
     run = refine(
-        case, columns, hw, len(names), alts, settings.tolerance_m, settings.mesh_budget,
-        lambda f, s: report(0.01 + mesh_share * f, s),
+        case, mesh_columns, [float(case.uncertainty[c].half_width) for c in mesh_columns], len(names), alts,
+        settings.tolerance_m, settings.mesh_budget, lambda f, s: report(0.01 + mesh_share * f, s),
     )  # fmt: skip
     view = MeshView(run.mesh)
-    tube = RegionTube.build(view, alts, run.east_m, run.north_m, east0[0], north0[0])
+    tube = RegionTube.build(view, alts, run.east_m, run.north_m, east0[0], north0[0], shifts)
     check = interior_check(case, tube, columns, hw, len(names), settings.check_n, settings.seed)
     base = 0.01 + mesh_share
     n_failed = int(np.sum(~np.isfinite(run.east_m).all(axis=1)))
     method_metrics = {
+        "translations": shifted,
         "mesh": {
-            "parameters": len(columns),
+            "parameters": meshed,
             "faces": len(run.mesh.faces),
             "nodes": len(run.mesh.nodes),
-            "base_nodes": base_nodes(len(columns)),
+            "base_nodes": base_nodes(len(meshed)),
             "leaf_cells": len(view.leaves),
         },
         "converged": run.converged,
@@ -370,7 +434,12 @@ def compute_faces_tube(
         case,
         settings,
         tube,
-        {"nominal": 2, "mesh": len(run.mesh.nodes), "interior_check": settings.check_n if check else 0},
+        {
+            "nominal": 2,
+            "translations": 2 * translation_count(settings.parameters),
+            "mesh": len(run.mesh.nodes),
+            "interior_check": settings.check_n if check else 0,
+        },
         lambda f, s: report(base + (1 - base) * f, s),
         n_failed=n_failed,
         method_metrics=method_metrics,

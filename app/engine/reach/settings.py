@@ -299,8 +299,13 @@ class TubeSettings(ResolvedModel):
     @property
     def overhead_simulations(self) -> int:
         """Simulations outside the boundary search: nominal crossings and trajectory, seeds (moead) or the
-        interior check (faces), Monte Carlo + its nominal."""
-        extra = self.check_n if self.method == "faces" else self.n_seeds
+        translation checks and the interior check (faces), Monte Carlo + its nominal."""
+        if self.method == "faces":
+            from app.engine.reach.faces import translation_count
+
+            extra = self.check_n + 2 * translation_count(self.parameters)
+        else:
+            extra = self.n_seeds
         return 2 + extra + (self.mc_n + 1 if self.mc_n > 0 else 0)
 
     @property
@@ -420,7 +425,7 @@ class TubeSettings(ResolvedModel):
         default_budget: int | None,
     ) -> TubeSettings:
         """The faces method's settings: budget, tolerance, checks; the MOEA/D fields are refused."""
-        from app.engine.reach.faces import base_nodes
+        from app.engine.reach.faces import TRANSLATION_PARAMETERS, base_nodes
 
         problems = [
             Problem((f,), f"{f} is a setting of the moead method; the faces method has none (set method to moead)")
@@ -459,14 +464,16 @@ class TubeSettings(ResolvedModel):
             zones=job.zones,
             tolerance_m=DEFAULT_TOLERANCE_M if job.tolerance_m is None else float(job.tolerance_m),
         )
-        minimum = settings.overhead_simulations + base_nodes(len(parameters))
+        # The translations are checked at run time; the minimum assumes they pass (each is then not meshed).
+        meshed = max(2, sum(1 for n in parameters if n not in TRANSLATION_PARAMETERS))
+        minimum = settings.overhead_simulations + base_nodes(meshed)
         if budget < minimum:
             raise CaseError(
                 "budget",
                 f"{budget} simulations cannot trace {len(parameters)} parameters with the faces method: at least "
-                f"{minimum} are needed ({base_nodes(len(parameters))} for the base mesh of the box's 2-faces, "
-                f"{settings.overhead_simulations} for the nominal runs, the interior check and the Monte Carlo "
-                "check)",
+                f"{minimum} are needed ({base_nodes(meshed)} for the base mesh of the box's 2-faces, "
+                f"{settings.overhead_simulations} for the nominal runs, the translation and interior checks and the "
+                "Monte Carlo check)",
             )
         return settings
 
