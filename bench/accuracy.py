@@ -11,9 +11,12 @@ plus ``--interior`` uniform random points inside the box. Per altitude it report
   ring does not cover;
 * ``unreachable_share``: ring area farther than 10 m from the reference region.
 
-The reference region is itself a chord approximation (a uniform 12-cell grid across a 120-degree
-wind-direction arc of 5 km radius cuts up to 20 m off the arc), so ``unreachable_share`` is an upper
-bound; the reference *points* are exact crossings.
+The reference region is itself a chord approximation: with 96 cells along the wind direction
+(``--fine``), a +-90 degree arc of 8 km radius is cut by at most 8 km x (1 - cos(0.94 deg)) = 1.1 m,
+and 8 cells along the other, nearly straight, parameters. Where the boundary is concave the grid's
+chords claim a little unreachable area (counted as "missed" by an exact ring), where it is convex they
+leave a little out (counted as "unreachable"): both figures are upper bounds. The reference *points*
+are exact crossings.
 
 Cases:
 
@@ -41,7 +44,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from bench.machine import cpu_model  # noqa: E402
+from bench.machine import cpu_model
 
 CE5 = Path(__file__).resolve().parent.parent / "app" / "engine" / "cases" / "ce5.json"
 
@@ -67,7 +70,9 @@ def case_spec(name: str) -> dict[str, Any]:
     return spec
 
 
-def measure(name: str, method: str, budget: int | None, cells: int, interior: int) -> dict[str, Any]:
+def measure(
+    name: str, method: str, budget: int | None, cells: int, fine: dict[str, int], interior: int
+) -> dict[str, Any]:
     import numpy as np
 
     from app.engine import load_case
@@ -88,7 +93,8 @@ def measure(name: str, method: str, budget: int | None, cells: int, interior: in
     columns = [names.index(n) for n in settings.parameters]
     hw = np.array([case.uncertainty[c].half_width for c in columns])
     t1 = time.perf_counter()
-    east, north, regions = grid_reference(case, columns, hw, len(names), list(settings.altitudes_m), cells, interior)
+    per_axis = [fine.get(names[c], cells) for c in columns]
+    east, north, regions = grid_reference(case, columns, hw, len(names), list(settings.altitudes_m), per_axis, interior)
     ref_s = time.perf_counter() - t1
     altitudes = []
     for a, h in enumerate(settings.altitudes_m):
@@ -123,7 +129,8 @@ def measure(name: str, method: str, budget: int | None, cells: int, interior: in
         "converged": metrics.get("converged"),
         "largest_error_m": metrics.get("largest_error_m"),
         "wall_time_s": round(wall, 3),
-        "reference_simulations": int(len(east)),
+        "reference_simulations": len(east),
+        "reference_cells": dict(zip(settings.parameters, per_axis, strict=True)),
         "reference_s": round(ref_s, 2),
         "worst": {
             "outside_share": max(a["outside_share"] for a in altitudes),
@@ -140,14 +147,21 @@ def main() -> None:
     ap.add_argument("--cases", default="ce5,veer60,veer90")
     ap.add_argument("--method", default="faces", choices=["faces", "moead"])
     ap.add_argument("--budget", type=int, default=None, help="job budget (default: the method's default)")
-    ap.add_argument("--cells", type=int, default=12, help="reference grid cells per side of every 2-face")
+    ap.add_argument("--cells", type=int, default=8, help="reference grid cells along each parameter of every 2-face")
+    ap.add_argument(
+        "--fine", default="wind_direction_deg:96",
+        help="NAME:CELLS,... finer reference cells along parameters whose effect turns (default the wind direction)",
+    )
     ap.add_argument("--interior", type=int, default=4000, help="random reference points inside the box")
     args = ap.parse_args()
+    fine = {k: int(v) for k, v in (item.split(":") for item in args.fine.split(",") if item)}
     out = {
         "benchmark": "accuracy",
         "machine": {"cpu_model": cpu_model(), "cores": os.cpu_count(), "python": platform.python_version()},
         "load_before": [round(v, 2) for v in os.getloadavg()],
-        "cases": [measure(c, args.method, args.budget, args.cells, args.interior) for c in args.cases.split(",")],
+        "cases": [
+            measure(c, args.method, args.budget, args.cells, fine, args.interior) for c in args.cases.split(",")
+        ],
         "load_after": [round(v, 2) for v in os.getloadavg()],
     }
     print(json.dumps(out, indent=2))

@@ -37,7 +37,7 @@ def accuracy_figures(
     missed = float(reference.difference(region).area) / ref_area if ref_area > 0 else 0.0
     unreachable = float(region.difference(reference.buffer(outside_m)).area) / area if area > 0 else 0.0
     return {
-        "points": int(len(pts)),
+        "points": len(pts),
         "outside_share": float(np.mean(dist > outside_m)) if len(pts) else 0.0,
         "max_outside_m": float(np.max(dist, initial=0.0)),
         "missed_share": missed,
@@ -53,17 +53,19 @@ def grid_reference(
     half_widths: FloatArray,
     n_parameters: int,
     altitudes_m: list[float],
-    cells_per_side: int,
+    cells: list[int],
     n_interior: int = 0,
     seed: int = 0,
 ) -> tuple[FloatArray, FloatArray, list[Any]]:
     """A dense reference of a model: every 2-face of the box on a uniform grid, plus random interior points.
 
-    Independent of the faces method's choices: a uniform grid (no refinement, no error estimate) of
-    ``cells_per_side`` x ``cells_per_side`` cells on every face, all simulated, and the reference
-    region at each altitude is the union of the grid's mapped triangles (two per cell, whatever the
-    fold). Returns the crossings (N, A) east and north of the grid and interior points together, and
-    the reference region per altitude.
+    Independent of the faces method's choices: a uniform grid (no refinement, no error estimate, every
+    parameter meshed, translations included) with ``cells[k]`` cells along parameter k on every face
+    (a finer count along a parameter whose effect turns, such as the wind direction, keeps the
+    grid's chords close to its arcs), all simulated; the reference region at each altitude is the
+    union of the grid's mapped triangles (two per cell, whatever the fold). Returns the crossings
+    (N, A) east and north of the grid and interior points together, and the reference region per
+    altitude.
     """
     import itertools
 
@@ -72,7 +74,7 @@ def grid_reference(
     from app.engine.reach.model import _simulate
 
     d = len(columns)
-    ticks = np.linspace(-1.0, 1.0, cells_per_side + 1)
+    ticks = [np.linspace(-1.0, 1.0, c + 1) for c in cells]
     keys: dict[tuple[float, ...], int] = {}
     rows: list[tuple[float, ...]] = []
     quads: list[tuple[int, int, int, int]] = []
@@ -93,11 +95,11 @@ def grid_reference(
 
             def at(a: int, b: int, base: list[float] = base, i: int = i, j: int = j) -> int:
                 z = list(base)
-                z[i], z[j] = float(ticks[a]), float(ticks[b])
+                z[i], z[j] = float(ticks[i][a]), float(ticks[j][b])
                 return node(tuple(z))
 
-            for a in range(cells_per_side):
-                for b in range(cells_per_side):
+            for a in range(cells[i]):
+                for b in range(cells[j]):
                     quads.append((at(a, b), at(a + 1, b), at(a + 1, b + 1), at(a, b + 1)))
     Z = np.array(rows)
     if n_interior:
