@@ -153,6 +153,7 @@ def live_outputs(
     rings_m: Sequence[tuple[float, FloatArray, FloatArray]] = (),
     ring_at: Callable[[float], tuple[FloatArray, FloatArray]] | None = None,
     geometry_at: Callable[[float], Any] | None = None,
+    pass_step_m: float = PASS_STEP_M,
     zones: Any = None,
     levels: Sequence[float] = HDR_LEVELS,
 ) -> LiveOutputs:
@@ -167,6 +168,7 @@ def live_outputs(
     ring_at : the tube interpolated at any altitude between its rings ((east, north) vertices).
     geometry_at : the tube's shapely geometry (metres) at any altitude between its rings; when given it
         is used instead of the rings' vertices (a region of any shape, with holes).
+    pass_step_m : altitude step at which the tube is tested against the zones between its rings.
     zones : ``app.spec.zones.ZoneCollection`` or None.
     levels : probability levels of the regions.
     """
@@ -187,7 +189,7 @@ def live_outputs(
         pass_polys: list[Any] = []
         if (ring_at is not None or geometry_at is not None) and len(alts) >= 2:
             lo, hi = min(alts), max(alts)
-            pass_alts = [float(h) for h in np.unique(np.r_[np.arange(lo, hi, PASS_STEP_M), hi])]
+            pass_alts = [float(h) for h in np.unique(np.r_[np.arange(lo, hi, pass_step_m), hi])]
             pass_polys = [geometry_at(h) if geometry_at else _ring_polygon(*ring_at(h)) for h in pass_alts]  # type: ignore[misc]
         landing = next((c for c in clouds if abs(c.altitude_m - ground_altitude_m) <= 0.5), None)
         reports = zone_reports(

@@ -15,6 +15,7 @@ from app.engine.case import Case
 from app.engine.day import day_properties, with_crossing_utc, with_day
 from app.engine.geo import feature_collection
 from app.engine.live.outputs import LiveOutputs, live_outputs
+from app.engine.live.zones import PASS_STEP_M
 from app.engine.reach.model import DescentModel, FloatArray, Progress, _nominal_track, _to_lonlat
 from app.engine.reach.settings import TubeSettings
 from app.engine.reach.subproblem import SubproblemResult
@@ -24,6 +25,8 @@ from app.engine.tube import Ring, Tube, hull_area_m2, inside_share, ring_from_po
 if TYPE_CHECKING:
     from app.engine.montecarlo import MonteCarloResult
 
+#: Altitude step at which a faces tube is tested against hazard zones between its rings, metres.
+FACES_PASS_STEP_M = 250.0
 #: Altitude levels of a faces tube's slider grid (``kind: "ring_level"``): 500 m apart over the
 #: paper's 9 to 1 km.
 LEVELS = 17
@@ -526,6 +529,8 @@ def _live(
         rings_m=[(r.altitude_m, r.east_m, r.north_m) for r in tube.rings],
         ring_at=ring_at,
         geometry_at=(lambda h: tube.ring_at(h).geometry) if isinstance(tube, RegionTube) else None,
+        # A faces region is traced anew at each step (tens of ms, not a vertex blend): 250 m steps.
+        pass_step_m=FACES_PASS_STEP_M if isinstance(tube, RegionTube) else PASS_STEP_M,
         # UTC twins of every crossing time are added by app.engine.day (with_day) afterwards.
         zones=settings.zones,
     )
