@@ -90,7 +90,7 @@ def test_map_is_offline(small_run: Path) -> None:
 
 def test_budget_is_kept_and_reported(tmp_path: Path) -> None:
     out = tmp_path / "out"
-    job = {"n": 100, "altitudes_m": [9000, 3000]}
+    job = {"n": 100, "altitudes_m": [9000, 3000], "method": "moead"}
     result = _run(str(_spec(tmp_path, job)), "--out", str(out), "--budget", "1200", "--workers", "1")
     assert result.exit_code == 0, _text(result)
     m = json.loads((out / "metrics.json").read_text())
@@ -120,13 +120,15 @@ def test_bad_input_names_the_field(tmp_path: Path, job: dict[str, Any], args: li
 
 
 def test_the_default_run_is_the_default_budget_not_the_papers(tmp_path: Path) -> None:
-    from app.spec import DEFAULT_TUBE_BUDGET
+    from app.spec import DEFAULT_FACES_BUDGET, DEFAULT_TUBE_BUDGET
 
     result = _run("ce5", "--out", str(tmp_path / "out"), "--dry-run")
     assert result.exit_code == 0, _text(result)
     est = json.loads(result.stdout)
-    assert est["budget"] == DEFAULT_TUBE_BUDGET and est["simulations"] <= DEFAULT_TUBE_BUDGET
-    assert est["method"] == "moead" and est["settings"]["budget_note"].startswith("default budget")
+    assert est["budget"] == DEFAULT_FACES_BUDGET and est["simulations"] <= DEFAULT_FACES_BUDGET
+    assert est["method"] == "faces" and est["settings"]["budget_note"].startswith("default budget")
+    moead = _run(str(_spec(tmp_path, {"method": "moead"})), "--out", str(tmp_path), "--dry-run")
+    assert json.loads(moead.stdout)["budget"] == DEFAULT_TUBE_BUDGET
     paper = _run(str(_spec(tmp_path, {"population": 200, "generations": 100})), "--out", str(tmp_path), "--dry-run")
     assert paper.exit_code == 0, _text(paper)
     assert json.loads(paper.stdout)["settings"]["budget"] is None  # the paper's run, uncapped

@@ -178,7 +178,7 @@ def test_simulations_are_counted_honestly_and_never_repeated() -> None:
 
 def test_seeded_budget_run_stays_within_budget_and_counts_every_simulation() -> None:
     cm = CountingMap(linear_map())
-    s = TubeSettings.from_job(cm, {"altitudes_m": [9000, 1000], "budget": 12_000, "n": 100})
+    s = TubeSettings.from_job(cm, {"altitudes_m": [9000, 1000], "budget": 12_000, "n": 100, "method": "moead"})
     assert s.initial == "edges" and s.n_seeds == 256
     res = compute_tube(cm, s, workers=1)
     rows = sum(len(U) for U, _ in cm.calls)
@@ -353,10 +353,14 @@ def test_the_paper_settings_when_named(ce5: Any) -> None:
 
 
 def test_the_default_job_is_the_default_budget(ce5: Any) -> None:
-    """No budget, population or generations: the reduced run of DEFAULT_TUBE_BUDGET, not the paper's."""
-    from app.spec import DEFAULT_TUBE_BUDGET, JobSettings
+    """No settings: the faces method at its default budget. moead named with no budget, population or
+    generations: its reduced run of DEFAULT_TUBE_BUDGET, not the paper's."""
+    from app.spec import DEFAULT_FACES_BUDGET, DEFAULT_TUBE_BUDGET, JobSettings
 
-    s = TubeSettings.from_job(ce5, {})
+    faces = TubeSettings.from_job(ce5, {})
+    assert faces.method == "faces" and faces.budget == faces.max_simulations == DEFAULT_FACES_BUDGET
+    assert faces.budget_note.startswith("default budget")
+    s = TubeSettings.from_job(ce5, {"method": "moead"})
     assert s.method == "moead" and s.budget == DEFAULT_TUBE_BUDGET
     assert s == TubeSettings.from_job(ce5, {"budget": DEFAULT_TUBE_BUDGET, "method": "moead"}).model_copy(
         update={"budget_note": s.budget_note}
@@ -364,12 +368,12 @@ def test_the_default_job_is_the_default_budget(ce5: Any) -> None:
     assert s.budget_note.startswith("default budget") and s.max_simulations <= DEFAULT_TUBE_BUDGET
     # A population or generations alone is a run the job chose: no default budget then.
     assert TubeSettings.from_job(ce5, {"population": 20}).budget is None
-    assert TubeSettings.resolve(ce5, JobSettings(), default_budget=None).population == 200
+    assert TubeSettings.resolve(ce5, JobSettings(method="moead"), default_budget=None).population == 200
 
 
 @pytest.mark.parametrize("budget", [5_000, 20_000, 100_000])
 def test_budget_bounds_every_simulation(ce5: Any, budget: int) -> None:
-    s = TubeSettings.from_job(ce5, {"budget": budget})
+    s = TubeSettings.from_job(ce5, {"budget": budget, "method": "moead"})
     assert s.max_simulations <= budget
     assert s.population >= 10 and s.generations >= 1
     assert s.budget_note and s.initial != "random"
