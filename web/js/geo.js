@@ -18,6 +18,25 @@ export function ringArea(lonlat) {
   return Math.abs(sum) / 2;
 }
 
+/**
+ * ringArea() of a ring held flat, [lon0, lat0, lon1, lat1, ...] (a Float64Array, say): the same sums
+ * in the same order, without an array per vertex (the slider calls it on every step).
+ */
+export function ringAreaFlat(xy) {
+  var n = xy.length >> 1;
+  if (n < 3) return 0;
+  var lat0 = 0;
+  for (var k = 0; k < n; k++) lat0 += xy[2 * k + 1];
+  lat0 = lat0 / n * RAD;
+  var kx = EARTH_RADIUS_M * Math.cos(lat0) * RAD, ky = EARTH_RADIUS_M * RAD;
+  var sum = 0;
+  for (var i = 0; i < n; i++) {
+    var j = (i + 1) % n;
+    sum += (xy[2 * i] * kx) * (xy[2 * j + 1] * ky) - (xy[2 * j] * kx) * (xy[2 * i + 1] * ky);
+  }
+  return Math.abs(sum) / 2;
+}
+
 /** Radius of the circle with the same area: a ring's size in one number. */
 export function equivalentRadius(areaM2) { return Math.sqrt(Math.max(areaM2, 0) / Math.PI); }
 

@@ -6,8 +6,28 @@
 
 import { state } from "./state.js";
 import { PALETTES } from "./palette.js";
-import { interpolateRing, ringArea, toLatLngs, equivalentRadius } from "./geo.js";
+import { ringAreaFlat, equivalentRadius } from "./geo.js";
 import { $, fmtAlt, fmtArea, fmtDistance, fmtT, num } from "./util.js";
+
+/** [lon, lat] pairs as one flat Float64Array [lon0, lat0, lon1, lat1, ...]. */
+function flatCoords(coords) {
+  var xy = new Float64Array(2 * coords.length);
+  for (var j = 0; j < coords.length; j++) { xy[2 * j] = coords[j][0]; xy[2 * j + 1] = coords[j][1]; }
+  return xy;
+}
+
+/**
+ * Index i of the pair of rings (i, i + 1) that brackets `alt`, inside the span: the first i with
+ * rings[i + 1].alt >= alt, as geo.js's interpolateRing() picks it, found by bisection.
+ */
+function bracket(rings, alt) {
+  var lo = 0, hi = rings.length - 2;
+  while (lo < hi) {
+    var mid = (lo + hi) >> 1;
+    if (rings[mid + 1].alt >= alt) hi = mid; else lo = mid + 1;
+  }
+  return lo;
+}
 
 /**
  * The rings the slider blends: the result's fine altitude grid when it has one (kind "ring_grid"),
@@ -46,20 +66,51 @@ export function setUpSlider(res) {
   slider.step = String((high - low) / 200);
   slider.value = String((low + high) / 2);
 
-  var layer = L.polygon([[0, 0]], {
-    color: PALETTES.accents.slider, weight: 3, fill: false, dashArray: "8 5", className: "tube-slider-ring",
+  // A step allocates next to nothing, so it does not bring on the garbage collector: every ring is
+  // flattened once here, the blend is written into one scratch array and into the layer's own
+  // LatLng objects (Leaflet keeps LatLng instances as they are), and the ring is not clipped to the
+  // view (a few hundred vertices; clipping would copy them four times a step). Measured with
+  // chromium's sampling heap profiler: about 130 kB a step before, see bench/web_map.py.
+  var n = rings[0].coords.length;
+  var flats = rings.map(function (r) { return flatCoords(r.coords); });
+  var cur = new Float64Array(2 * n);
+  var latlngs = rings[0].coords.map(function (p) { return L.latLng(p[1], p[0]); });
+  var layer = L.polygon(latlngs, {
+    color: PALETTES.accents.slider, weight: 3, fill: false, dashArray: "8 5", className: "tube-slider-ring", noClip: true,
   });
   layer.bindTooltip("", { sticky: true });
   res.slider = layer;
   res.entries.push({ layer: layer, group: "slider", alt: null });
   layer.addTo(state.map);
+  var last = rings.length - 1;
+
+  /** The ring at `alt` into `cur` and `latlngs`, the same blend as geo.js's interpolateRing(). */
+  function blend(alt) {
+    var i, t = 0, between = false;
+    if (alt <= rings[0].alt) i = 0;
+    else if (alt >= rings[last].alt) i = last;
+    else {
+      i = bracket(rings, alt);
+      t = (alt - rings[i].alt) / (rings[i + 1].alt - rings[i].alt);
+      between = true;
+    }
+    var a = flats[i], b = between ? flats[i + 1] : a;
+    for (var j = 0; j < n; j++) {
+      var x = a[2 * j] + t * (b[2 * j] - a[2 * j]), y = a[2 * j + 1] + t * (b[2 * j + 1] - a[2 * j + 1]);
+      cur[2 * j] = x;
+      cur[2 * j + 1] = y;
+      latlngs[j].lng = x;
+      latlngs[j].lat = y;
+    }
+    return { lower: rings[i], upper: between ? rings[i + 1] : rings[i], t: t };
+  }
 
   function update() {
     var t0 = performance.now();
     var alt = Number(slider.value);
-    var r = interpolateRing(rings, alt);
-    layer.setLatLngs(toLatLngs(r.coords));
-    var area = ringArea(r.coords);
+    var r = blend(alt);
+    layer.setLatLngs(latlngs);
+    var area = ringAreaFlat(cur);
     $("altitude-value").textContent = fmtAlt(alt);
     var grid = r.lower.grid || r.upper.grid ? " (the result's fine altitude grid)" : "";
     var between = r.lower === r.upper
