@@ -4,6 +4,7 @@ the time of one altitude-slider step. Prints one JSON object.
     python bench/web_map.py                                   # 10 rings x 360 vertices, 2,000 MC points each
     python bench/web_map.py --altitudes 40 --vertices 720 --points 5000 --steps 500 --runs 5
     python bench/web_map.py --viewport 390x844                # a phone
+    python bench/web_map.py --trace                           # also: the steps' CPU time and GCs
 
 It starts the API (uvicorn of app.api.main:create_app, SQLite store in a temporary directory, no
 worker: the result is written through the real JobStore), opens the page on a job that is still
@@ -11,7 +12,16 @@ running, marks the job succeeded with a synthetic tube of the given size (tests/
 the engine's GeoJSON shape), and reads the page's performance.now() stamps. "ready_to_first_ring_s"
 runs from the store's commit to the first frame with the rings (wall clock, one machine); it
 includes the page's poll interval (250 ms) and the server's status cache (0.25 s). A slider step
-is the input handler plus the style and layout it forces.
+is the input handler plus the style and layout it forces, wall clock (performance.now()).
+
+The steps start as soon as the Monte Carlo cloud is drawn, with no warm-up: the first steps are
+what a user dragging the slider at once meets, the JIT still cold and the result's own garbage (the
+parsed GeoJSON, 20,000 cloud markers) not yet collected. Every step counts: median, p95, p99, max
+and the number over the 16 ms target, nothing dropped. On a busy machine a step's wall time also
+holds the time the OS ran something else; --trace repeats the steps under a chromium trace (which
+slows them, so its own wall times are not the benchmark) and reports each step's CPU time on the
+page's main thread and the garbage collections during the steps, to tell the page's work from the
+machine's load.
 """
 
 from __future__ import annotations
@@ -64,6 +74,59 @@ def quantile(values: list[float], q: float) -> float:
     return ordered[min(len(ordered) - 1, int(q * len(ordered)))]
 
 
+def summary(values: list[float]) -> dict[str, Any]:
+    return {
+        "median": statistics.median(values),
+        "p95": quantile(values, 0.95),
+        "p99": quantile(values, 0.99),
+        "max": max(values),
+        "over_16ms": sum(1 for v in values if v > 16.0),
+        "steps": len(values),
+    }
+
+
+def traced_steps(browser: Any, pg: Any, steps: int, path: Path) -> dict[str, Any]:
+    """The steps again under a chromium trace: each step's CPU time on the main thread, and the GCs."""
+    browser.start_tracing(page=pg, path=str(path), categories=["devtools.timeline", "v8"])
+    pg.evaluate(STEPS_JS, steps)
+    browser.stop_tracing()
+    events = json.loads(path.read_text())["traceEvents"]
+    main = {
+        (e["pid"], e["tid"])
+        for e in events
+        if e.get("ph") == "M" and e.get("name") == "thread_name" and e["args"].get("name") == "CrRendererMain"
+    }
+    on_main = [e for e in events if e.get("ph") == "X" and (e.get("pid"), e.get("tid")) in main]
+    inputs = sorted(
+        (
+            e
+            for e in on_main
+            if e["name"] == "EventDispatch" and e.get("args", {}).get("data", {}).get("type") == "input"
+        ),
+        key=lambda e: e["ts"],
+    )
+    # A step is its input event plus the style and layout that getBoundingClientRect() then forces
+    # (the first of each after the event: the frames drawn every 20 steps are not steps).
+    forced = sorted((e for e in on_main if e["name"] in ("UpdateLayoutTree", "Layout")), key=lambda e: e["ts"])
+    cpu, wall = [], []
+    for k, e in enumerate(inputs):
+        end = e["ts"] + e["dur"]
+        upto = inputs[k + 1]["ts"] if k + 1 < len(inputs) else float("inf")
+        after = [f for f in forced if end <= f["ts"] < upto]
+        style = next((f for f in after if f["name"] == "UpdateLayoutTree"), None)
+        layout = next((f for f in after if f["name"] == "Layout"), None)
+        parts = [e] + [f for f in (style, layout) if f is not None]
+        cpu.append(sum(f.get("tdur", f["dur"]) for f in parts) / 1000)
+        wall.append((max(f["ts"] + f["dur"] for f in parts) - e["ts"]) / 1000)
+    first, last = inputs[0]["ts"], inputs[-1]["ts"] + inputs[-1]["dur"]
+    gcs = [e for e in on_main if e["name"] in ("MinorGC", "MajorGC") and first <= e["ts"] <= last]
+    return {
+        "step_cpu_ms": summary(cpu),
+        "step_wall_ms": summary(wall),
+        "gcs": [{"kind": e["name"], "wall_ms": e["dur"] / 1000, "cpu_ms": e.get("tdur", 0) / 1000} for e in gcs],
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--altitudes", type=int, default=10, help="rings in the tube")
@@ -72,6 +135,7 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=200, help="slider steps to time")
     ap.add_argument("--runs", type=int, default=3, help="first-ring measurements")
     ap.add_argument("--viewport", default="1440x900", help="window size, WxH")
+    ap.add_argument("--trace", action="store_true", help="repeat the steps under a chromium trace")
     ap.add_argument("--chromium", default="/usr/bin/chromium")
     args = ap.parse_args()
 
@@ -155,11 +219,18 @@ def main() -> None:
                     )
                 pg.wait_for_selector("body[data-cloud='1']", timeout=30_000)
                 steps = pg.evaluate(STEPS_JS, args.steps) if args.altitudes >= 2 else []
+                traced = None
+                if args.trace and steps:
+                    traced = traced_steps(browser, pg, args.steps, Path(tmp) / "trace.json")
                 browser.close()
             store.dispose()
         finally:
             server.terminate()
-            server.wait(timeout=10)
+            try:
+                server.wait(timeout=30)  # a busy machine has taken longer than 10 s to shut it down
+            except subprocess.TimeoutExpired:
+                server.kill()
+                server.wait(timeout=10)
     first = [f["ready_to_first_ring_s"] for f in firsts]
     print(
         json.dumps(
@@ -171,14 +242,8 @@ def main() -> None:
                 "points_per_altitude": args.points,
                 "result_bytes": len(json.dumps(tube)),
                 "first_ring_s": {"median": statistics.median(first), "max": max(first), "runs": firsts},
-                "slider_step_ms": {
-                    "median": statistics.median(steps),
-                    "p95": quantile(steps, 0.95),
-                    "max": max(steps),
-                    "steps": len(steps),
-                }
-                if steps
-                else None,
+                "slider_step_ms": summary(steps) if steps else None,
+                **({"slider_step_traced": traced} if traced else {}),
             },
             indent=1,
         )
