@@ -3,7 +3,8 @@ state pasted as JSON, sent as `spec.job.zones` and `spec.state` (issue 15 point 
 
 Where a drawn zone's corners are is worked out by Leaflet's own projection of the clicked pixels (not
 by the page's code under test); what is sent is read off the real request to the real server, and
-whatever that server answers (202, or a 422 about these fields) must show where it belongs.
+whatever that server answers (202, or a 422 about these fields) must show where it belongs. Both
+window sizes of the issue: on the phone the corners are tapped, on a map the panel sheet must not cover.
 """
 
 from __future__ import annotations
@@ -72,10 +73,22 @@ def map_box(pg: Any) -> dict[str, float]:
     )
 
 
+def on_map(pg: Any, x: float, y: float) -> bool:
+    """Is the topmost element at this pixel part of the map (not the panel sheet or a control over it)?"""
+    return bool(
+        pg.evaluate(
+            """([x, y]) => { const e = document.elementFromPoint(x, y);
+                          return !!e && !!e.closest('#map') && !e.closest('.leaflet-control'); }""",
+            [x, y],
+        )
+    )
+
+
 def test_zones_uploaded_and_drawn_and_a_state_go_into_the_spec(
-    page: tuple[Any, PageRecord], live_server: LiveServer, tmp_path: Path
+    any_page: tuple[Any, PageRecord], live_server: LiveServer, tmp_path: Path
 ) -> None:
-    pg, record = page
+    pg, record = any_page
+    touch = bool(pg.evaluate("navigator.maxTouchPoints > 0"))
     fresh(pg, live_server.url)
     upload = tmp_path / "villages.geojson"
     upload.write_text(json.dumps(ZONES))
@@ -86,19 +99,29 @@ def test_zones_uploaded_and_drawn_and_a_state_go_into_the_spec(
     assert "Siziwang village" in pg.inner_text("#zone-list")
     assert "villages 2" in pg.inner_text("#zone-list"), "an unnamed zone takes the file's name and its number"
 
-    # Draw a triangle: three clicks on the map, then Finish. The click does not copy a point meanwhile.
+    # Draw a triangle: three clicks (taps) on the map, then Finish. The click does not copy a point meanwhile.
     pg.fill("#zone-name", "the lake")
     pg.click("#zone-draw")
+    pg.wait_for_selector("#draw-bar", state="visible")
     box = map_box(pg)
+    # Whole pixels: a touch lands on one (a tap at x.5 went to the next pixel, 0.0014° of longitude away).
     clicks = [
-        (box["x"] + box["w"] * fx, box["y"] + box["h"] * fy) for fx, fy in ((0.6, 0.4), (0.75, 0.45), (0.65, 0.6))
+        (round(box["x"] + box["w"] * fx), round(box["y"] + box["h"] * fy))
+        for fx, fy in ((0.6, 0.4), (0.75, 0.45), (0.65, 0.6))
     ]
     corners = []
     for x, y in clicks:
-        corners.append(latlng_at(pg, round(x), round(y)))
-        pg.mouse.click(x, y)
+        assert on_map(pg, x, y), f"the corner at ({x}, {y}) is covered, the tap would miss the map"
+        corners.append(latlng_at(pg, x, y))
+        if touch:
+            pg.touchscreen.tap(x, y)
+        else:
+            pg.mouse.click(x, y)
     assert pg.query_selector(".copy-popup") is None, "drawing a zone is not a click-to-copy"
+    assert "3 corners" in pg.inner_text("#draw-hint")
     pg.click("#zone-finish")
+    assert pg.is_hidden("#draw-bar")
+    assert pg.is_visible("#zone-count"), "after drawing, the panel (on a phone, its sheet) is back"
     assert pg.inner_text("#zone-count") == "3 zones"
     assert pg.locator("path.zone-input").count() == 3, "every zone to check is outlined on the map"
 
@@ -132,14 +155,14 @@ def test_zones_uploaded_and_drawn_and_a_state_go_into_the_spec(
             pg.wait_for_selector("#state-json[aria-invalid='true']")
     else:
         assert response.status == 202, response.text()
-    screenshot(pg, "form-zones-state.png")
+    screenshot(pg, f"form-zones-state-{pg.viewport_size['width']}.png")
     assert record.blocked == []
 
 
 def test_a_state_that_is_not_json_is_marked_before_sending(
-    page: tuple[Any, PageRecord], live_server: LiveServer
+    any_page: tuple[Any, PageRecord], live_server: LiveServer
 ) -> None:
-    pg, _ = page
+    pg, _ = any_page
     fresh(pg, live_server.url)
     pg.fill("#api-key", API_KEY)
     pg.fill("#state-json", '{"altitude_m": 5000, "velocity_enu_mps": [1, 2]')

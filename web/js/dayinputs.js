@@ -8,13 +8,14 @@
  */
 
 import { state } from "./state.js";
+import { isPhone, setPanelFolded } from "./controls.js";
 import { openRing, toLatLngs } from "./geo.js";
 import { $, el, escapeHtml } from "./util.js";
 
 var MAX_ZONES = 1000;  // the spec's limit (app/spec): more is refused there anyway
 var zones = [];        // [{name, geometry}] in input order
 var preview = null;    // L.layerGroup of the zones as outlines, under any result
-var drawing = null;    // {points: [[lat, lon]], line: L.polyline} while a zone is being drawn
+var drawing = null;    // {points: [[lat, lon]], line: L.polyline, unfold} while a zone is being drawn
 
 function closedRing(ring) {
   if (!Array.isArray(ring) || ring.length < 3) return null;
@@ -102,11 +103,13 @@ function stopDrawing(keep) {
   state.map.off("click", drawing.onClick);
   state.map.doubleClickZoom.enable();
   state.map.removeLayer(drawing.line);
-  var pts = drawing.points;
+  var pts = drawing.points, unfold = drawing.unfold;
   drawing = null;
   document.body.removeAttribute("data-drawing");
   $("zone-draw").textContent = "Draw a zone";
-  $("zone-finish").hidden = true;
+  $("draw-bar").hidden = true;
+  // On a phone the sheet comes back, with the zone list and what became of the drawing.
+  if (unfold) setPanelFolded(false);
   if (!keep) { note("Drawing cancelled", false); return; }
   if (pts.length < 3) { note("A zone needs at least three points", true); return; }
   var name = $("zone-name").value.trim() || "zone " + (zones.length + 1);
@@ -118,22 +121,34 @@ function stopDrawing(keep) {
   redraw();
 }
 
+function drawHint() {
+  var n = drawing.points.length, verb = isPhone() ? "Tap" : "Click";
+  $("draw-hint").textContent = n === 0 ? verb + " the map at each corner of the zone"
+    : n + " corner" + (n > 1 ? "s" : "") + (n < 3 ? ": " + verb.toLowerCase() + " " + (3 - n) + " more at least" : ": Finish, or add more");
+  $("zone-finish").disabled = n < 3;
+}
+
 function startDrawing() {
   if (drawing) { stopDrawing(false); return; }
   drawing = { points: [], line: L.polyline([], { color: "#7a1fa2", weight: 2, dashArray: "2 4" }).addTo(state.map) };
   drawing.onClick = function (e) {
     drawing.points.push([e.latlng.lat, e.latlng.lng]);
     drawing.line.setLatLngs(drawing.points.concat(drawing.points.length > 2 ? [drawing.points[0]] : []));
-    $("zone-finish").disabled = drawing.points.length < 3;
+    drawHint();
   };
   // The read-off click (copy a point) stays off while drawing: body[data-drawing] tells controls.js.
   document.body.setAttribute("data-drawing", "1");
   state.map.doubleClickZoom.disable();
   state.map.on("click", drawing.onClick);
   $("zone-draw").textContent = "Cancel drawing";
-  $("zone-finish").hidden = false;
-  $("zone-finish").disabled = true;
-  note("Click the map at each corner, then Finish", false);
+  // On a phone the panel sheet covers the map's lower half: fold it away while the corners are tapped.
+  if (isPhone() && !document.body.classList.contains("panel-folded")) {
+    drawing.unfold = true;
+    setPanelFolded(true);
+  }
+  $("draw-bar").hidden = false;
+  drawHint();
+  note((isPhone() ? "Tap" : "Click") + " the map at each corner, then Finish", false);
 }
 
 // ---------------------------------------------------------------- the tracked state
@@ -172,6 +187,7 @@ export function setUpDayInputs() {
   $("zone-file").addEventListener("change", function (e) { loadZoneFile(e.target); });
   $("zone-draw").addEventListener("click", startDrawing);
   $("zone-finish").addEventListener("click", function () { stopDrawing(true); });
+  $("zone-cancel").addEventListener("click", function () { stopDrawing(false); });
   $("zone-clear").addEventListener("click", function () { zones = []; note("", false); redraw(); });
   redraw();
 }
