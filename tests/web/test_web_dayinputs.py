@@ -119,6 +119,7 @@ def test_zones_uploaded_and_drawn_and_a_state_go_into_the_spec(
             pg.mouse.click(x, y)
     assert pg.query_selector(".copy-popup") is None, "drawing a zone is not a click-to-copy"
     assert "3 corners" in pg.inner_text("#draw-hint")
+    screenshot(pg, f"form-zone-drawing-{pg.viewport_size['width']}.png")
     pg.click("#zone-finish")
     assert pg.is_hidden("#draw-bar")
     assert pg.is_visible("#zone-count"), "after drawing, the panel (on a phone, its sheet) is back"
