@@ -1,6 +1,8 @@
 """Following a track on the map (issue 14 point 2): the states so far, the latest tube drawn, the tube it
 replaced faded under it. A real server and worker re-predict from each posted state; the page is
-opened on `#track=ID` and must catch up by itself (no reload) when a newer tube is ready.
+opened on `#track=ID` and must catch up by itself (no reload) when a newer tube is ready. Both window
+sizes of the issue: on the phone the panel sheet folds away from the first tube and is tapped back to
+read the track's status.
 """
 
 from __future__ import annotations
@@ -42,10 +44,14 @@ def rings(result: dict[str, Any]) -> list[dict[str, Any]]:
     return [f for f in result["features"] if f["properties"].get("kind") == "ring"]
 
 
+def panel_folded(pg: Any) -> bool:
+    return bool(pg.evaluate("document.body.classList.contains('panel-folded')"))
+
+
 def test_the_map_follows_a_track_and_fades_the_tube_it_replaces(
-    page: tuple[Any, PageRecord], live_server: LiveServer
+    any_page: tuple[Any, PageRecord], live_server: LiveServer
 ) -> None:
-    pg, record = page
+    pg, record = any_page
     case = httpx.get(f"{live_server.url}/api/v1/cases/ce5").json()
     spec = {**case, "job": {"population": 10, "generations": 2, "n": 200}}
     made = httpx.post(f"{live_server.url}/api/v1/tracks", json={"spec": spec}, headers=AUTH)
@@ -60,6 +66,11 @@ def test_the_map_follows_a_track_and_fades_the_tube_it_replaces(
     pg.wait_for_selector(f"body[data-track-job='{first.json()['job']}']", timeout=15_000)
     assert pg.locator("path.tube-ring").count() == len(rings(first_result)) > 0
     assert pg.locator(".tube-observed").count() == 1, "the state seen is on the map"
+    phone = pg.is_visible("#panel-toggle")
+    if phone:
+        assert panel_folded(pg), "on a phone the panel sheet folds away from the tube"
+        pg.click("#panel-toggle")
+    assert pg.is_visible("#track-status")
     assert "1 state" in pg.inner_text("#track-status")
 
     lower = {**STATE, "time_s": 260.0, "time_in_stage_s": 240.0, "altitude_m": 3500.0,
@@ -73,14 +84,20 @@ def test_the_map_follows_a_track_and_fades_the_tube_it_replaces(
     assert pg.locator("path.tube-faded").count() == len(rings(first_result))
     assert "2 states" in pg.inner_text("#track-status")
     assert pg.locator(".tube-observed").count() == 3, "both states, and the track so far as a line through them"
+    assert not panel_folded(pg), "a later tube leaves the sheet as the user has it"
+    assert pg.is_visible("#message")
     message = pg.inner_text("#message")
     assert "state 2 of 2" in message and "1 earlier tube faded" in message
-    screenshot(pg, "track-follow.png")
+    if phone:
+        pg.click("#panel-toggle")  # fold the sheet again: the screenshot is of the map
+        assert panel_folded(pg)
+    screenshot(pg, f"track-follow-{pg.viewport_size['width']}.png")
     assert record.blocked == []
 
 
-def test_following_an_unknown_track_says_so(page: tuple[Any, PageRecord], live_server: LiveServer) -> None:
-    pg, _ = page
+def test_following_an_unknown_track_says_so(any_page: tuple[Any, PageRecord], live_server: LiveServer) -> None:
+    pg, _ = any_page
     pg.goto(f"{live_server.url}/#track=00000000-0000-0000-0000-000000000000")
     pg.wait_for_selector("body[data-ready='1']")
     pg.wait_for_function("document.getElementById('message').textContent.includes('no track')")
+    assert pg.is_visible("#message")

@@ -11,6 +11,7 @@
 import { state, say } from "./state.js";
 import { API, reason, request } from "./api.js";
 import { showResult } from "./layers.js";
+import { isPhone, setPanelFolded } from "./controls.js";
 import { openRing, toLatLngs } from "./geo.js";
 import { $, fmtAlt } from "./util.js";
 
@@ -67,6 +68,9 @@ async function refresh() {
     if (result.ok && result.data && result.data.type === "FeatureCollection") {
       if (follow.shown) { fade(follow.shown); follow.fadedJobs.push(follow.shownJob); }
       var fc = { type: "FeatureCollection", features: (result.data.features || []).concat(trackFeatures(states)) };
+      // On a phone the first tube of the track folds the panel sheet away (as opening a job does), so
+      // it does not cover the tube; later tubes leave the sheet as the user has it.
+      if (!follow.shownJob && isPhone()) setPanelFolded(true);
       showResult(fc, { id: latest.id, kind: "tube" });
       follow.shownJob = latest.id;
       follow.shown = result.data;
