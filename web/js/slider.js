@@ -69,8 +69,10 @@ export function setUpSlider(res) {
   // A step allocates next to nothing, so it does not bring on the garbage collector: every ring is
   // flattened once here, the blend is written into one scratch array and into the layer's own
   // LatLng objects (Leaflet keeps LatLng instances as they are), and the ring is not clipped to the
-  // view (a few hundred vertices; clipping would copy them four times a step). Measured with
-  // chromium's sampling heap profiler: about 130 kB a step before, see bench/web_map.py.
+  // view (a few hundred vertices; clipping would copy them four times a step). Chromium's sampling
+  // heap profiler, 360 vertices: 130 kB a step before, 39 kB now, nearly all of it Leaflet's own
+  // projection (a new Point per vertex) and path string; the collections it causes came every ~200
+  // steps and now every ~400-1000 (bench/web_map.py --trace lists them).
   var n = rings[0].coords.length;
   var flats = rings.map(function (r) { return flatCoords(r.coords); });
   var cur = new Float64Array(2 * n);
