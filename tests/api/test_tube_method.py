@@ -5,7 +5,6 @@ from __future__ import annotations
 from typing import Any, get_args
 
 import pytest
-
 from api_support import AUTH
 from fastapi.testclient import TestClient
 

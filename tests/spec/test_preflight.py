@@ -12,9 +12,9 @@ from app.engine import load_case
 from app.engine.reach import TubeSettings
 from app.preflight import ResolvedJob, resolve
 from app.spec import (
+    DEFAULT_FACES_BUDGET,
     DEFAULT_MONTECARLO_N,
     DEFAULT_SOBOL_N,
-    DEFAULT_TUBE_BUDGET,
     PAPER_ALTITUDES_M,
     PAPER_PARAMETERS,
     CaseError,
@@ -52,14 +52,15 @@ def test_defaults_are_filled_once_and_every_kind_gets_its_own(ce5: dict[str, Any
     assert sobol.simulations == DEFAULT_SOBOL_N * (len(s.uncertainty) + 2) + 1
     tube = resolve("tube", s).settings
     assert isinstance(tube, TubeSettings)
-    # The paper's six parameters and altitudes, within the default budget (not the paper's 50-minute run).
-    assert tube.parameters == PAPER_PARAMETERS and tube.budget == DEFAULT_TUBE_BUDGET and tube.method == "moead"
-    assert tube.max_simulations <= DEFAULT_TUBE_BUDGET and tube.population < 200
+    # The paper's six parameters and altitudes, the faces method within its default budget (not the
+    # paper's 50-minute run).
+    assert tube.parameters == PAPER_PARAMETERS and tube.budget == DEFAULT_FACES_BUDGET and tube.method == "faces"
+    assert tube.max_simulations == DEFAULT_FACES_BUDGET
     assert tube.altitudes_m == PAPER_ALTITUDES_M  # 9 km is below the lowest deployment, 10.5 km
 
 
 def test_the_tube_resolution_is_the_engines_derivation(ce5: dict[str, Any]) -> None:
-    job = {"budget": 20_000, "altitudes_m": [9000, 5000], "seed": 4}
+    job = {"budget": 20_000, "altitudes_m": [9000, 5000], "seed": 4, "method": "moead"}
     resolved = resolve("tube", spec(ce5, **job), max_budget=2_000_000)
     assert resolved.settings == TubeSettings.from_job(load_case("ce5"), job)
     assert resolved.simulations == resolved.settings.max_simulations <= 20_000 == resolved.budget
