@@ -8,6 +8,7 @@ import pytest
 from api_support import AUTH
 from fastapi.testclient import TestClient
 
+from app.engine.reach.faces import additivity_runs, base_nodes
 from app.spec import DEFAULT_FACES_BUDGET, DEFAULT_TUBE_METHOD, TUBE_METHODS, TubeMethod
 
 
@@ -88,7 +89,9 @@ def test_the_openapi_says_what_the_default_tube_costs(client: TestClient) -> Non
         ({"tolerance_m": 20_000}, "tolerance_m", "10000"),
         ({"method": "faces", "population": 50}, "population", "moead"),
         ({"method": "moead", "tolerance_m": 1.0}, "tolerance_m", "faces"),
-        ({"budget": 500}, "budget", "at least 2453"),
+        # 2 nominal runs, the additivity check, 256 interior points, the 2,001-run Monte Carlo check and the
+        # base mesh of the five meshed parameters (the east offset is swept).
+        ({"budget": 500}, "budget", f"at least {2 + additivity_runs(6) + 256 + 2001 + base_nodes(5)}"),
     ],
 )
 def test_bad_faces_jobs_are_a_422_naming_the_field(

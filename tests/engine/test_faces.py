@@ -15,7 +15,7 @@ from app.engine.errors import CaseError
 from app.engine.reach import LinearMap, TubeSettings, compute_tube
 from app.engine.reach.accuracy import accuracy_figures
 from app.engine.reach.facemesh import FaceMesh
-from app.engine.reach.faces import base_nodes
+from app.engine.reach.faces import additivity_runs, base_nodes
 from app.engine.reach.polar import PolarMap, PolarShape
 from app.engine.region import Region
 
@@ -137,7 +137,7 @@ def test_the_budget_is_kept_and_a_short_one_names_its_minimum() -> None:
         TubeSettings.from_job(model, {"altitudes_m": [5000], "n": 0, "budget": 100})
     problem = err.value.problems[0]
     assert ".".join(map(str, problem.loc)) == "job.budget"
-    assert str(2 + 256 + base_nodes(2)) in problem.message
+    assert str(2 + 256 + additivity_runs(2) + base_nodes(2)) in problem.message
 
 
 @pytest.mark.parametrize(

@@ -48,19 +48,22 @@ BASE_CELLS = 2
 MAX_ROUNDS = 24
 #: Parameters that move the whole descent sideways: the atmosphere and the wind depend on altitude
 #: only, so their effect on every crossing is a translation, the same at every point of the box.
-#: They are not meshed: the mesh's image is swept by their segments (a Minkowski sum, exact for a
-#: translation), which takes a dimension off the box (CE-5: 5 meshed parameters, not 6). Each is
-#: checked before use (:func:`translation_parameters`) and meshed like any other if it fails.
+#: The settings' minimum budget counts on them not being meshed.
 TRANSLATION_PARAMETERS = ("east_offset_m", "north_offset_m", "state_east_m", "state_north_m")
-#: How far the midpoint of a translation's two ends may lie from the nominal crossing, metres: the
-#: engine's own error (adaptive steps; about 0.05 m on a landing against a converged run). CE-5's
-#: +-300 m east offset measures 3 mm.
-TRANSLATION_TOLERANCE_M = 0.05
+#: Points of the box at which every parameter's additivity is checked: the centre and this many
+#: random corners of the others (an interaction is largest at a corner for an effect that grows
+#: monotonically with each parameter).
+ADDITIVITY_CORNERS = 8
+#: Share of the tolerance that sweeping may cost: parameters are swept (not meshed), most additive
+#: first, while the sum of their measured deviations stays within it (the errors of several swept
+#: segments add up at worst); the rest of the tolerance is the refinement's.
+ADDITIVITY_SHARE = 0.5
 
 
-def translation_count(parameters: Sequence[str]) -> int:
-    """How many of the job's parameters are candidate translations (each costs two checking runs)."""
-    return sum(1 for n in parameters if n in TRANSLATION_PARAMETERS)
+def additivity_runs(n_parameters: int) -> int:
+    """Simulations of the additivity check: per parameter, each checked corner and both ends at every point."""
+    points = ADDITIVITY_CORNERS + 1
+    return n_parameters * (3 * points - 1)
 
 
 def base_nodes(d: int, base_cells: int = BASE_CELLS) -> int:
@@ -296,50 +299,82 @@ def _deviation(run: FacesRun, node: int, around: tuple[int, ...]) -> float:
     return float(dev.max()) if np.all(np.isfinite(dev)) else math.inf
 
 
-def translation_parameters(
+def additive_parameters(
     model: DescentModel,
     names: Sequence[str],
     parameters: Sequence[str],
     altitudes_m: Sequence[float],
     origin_east_m: FloatArray,
     origin_north_m: FloatArray,
-) -> tuple[list[str], list[str], FloatArray]:
-    """Split the job's parameters into meshed ones and translations, with each translation's half vector.
+    tolerance_m: float,
+    seed: int,
+) -> tuple[list[str], list[str], FloatArray, dict[str, float]]:
+    """Split the job's parameters into meshed ones and additive ones, with each additive one's half vector.
 
-    A candidate (:data:`TRANSLATION_PARAMETERS`) is simulated at -h and +h (its half width): its
-    half vector at each altitude is half the difference, and it is taken as a translation when both
-    runs succeed and their midpoint is the nominal crossing within ``TRANSLATION_TOLERANCE_M`` at
-    every altitude. At least two parameters stay meshed.
+    A parameter k is additive when its effect is the same shift wherever the others are: F(u + t e_k) =
+    F(u) + t g_k / h_k. Checked at the box's centre and at ``ADDITIVITY_CORNERS`` random corners of the
+    others: at each point u (its k-th coordinate 0) the half vector (F(u + h e_k) - F(u - h e_k)) / 2 and
+    the midpoint (F(u + h e_k) + F(u - h e_k)) / 2 - F(u) are measured at every altitude; k is additive
+    when the half vectors differ from the centre's little and the midpoints stay close, with no failed
+    run: the parameters are taken most additive first while the sum of their deviations stays within
+    ``ADDITIVITY_SHARE x tolerance_m`` (their errors add at worst). A horizontal offset (:data:`TRANSLATION_PARAMETERS`)
+    passes by physics (CE-5's east offset: 3 mm); a small velocity offset of a tracked state passes
+    because drag forgets it within seconds. Additive parameters are swept by their segments (a
+    Minkowski sum), not meshed; at least two parameters stay meshed (the least additive ones).
 
     Returns
     -------
-    meshed, translations : lists of names (job order)
-    half_vectors_m : (K, A, 2) array
+    meshed, additive : lists of names (meshed in job order, additive most additive first)
+    half_vectors_m : (K, A, 2) array, at the centre
+    deviation_m : the largest measured deviation of every parameter, metres (NaN if a run failed)
     """
-    candidates = [n for n in parameters if n in TRANSLATION_PARAMETERS]
-    if not candidates:
-        return list(parameters), [], np.zeros((0, len(altitudes_m), 2))
-    U = np.zeros((2 * len(candidates), len(names)))
-    for k, name in enumerate(candidates):
-        c = list(names).index(name)
-        hw = float(model.uncertainty[c].half_width)
-        U[2 * k, c], U[2 * k + 1, c] = -hw, hw
+    d = len(parameters)
+    cols = [list(names).index(n) for n in parameters]
+    hw = np.array([float(model.uncertainty[c].half_width) for c in cols])
+    rng = np.random.default_rng(np.random.SeedSequence([seed, 0x414444]))
+    corners = rng.choice([-1.0, 1.0], size=(ADDITIVITY_CORNERS, d)) * hw
+    points = np.vstack([np.zeros((1, d)), corners])  # (P, d); row 0 the centre
+    rows = []
+    for k in range(d):
+        base = points.copy()
+        base[:, k] = 0.0
+        lo, hi = base.copy(), base.copy()
+        lo[:, k], hi[:, k] = -hw[k], hw[k]
+        rows += [base[1:], lo, hi]
+    Z = np.vstack(rows)
+    U = np.zeros((len(Z), len(names)))
+    U[:, cols] = Z
     east, north, failed = _simulate(model, U, altitudes_m)
-    keep: list[str] = []
-    vectors = []
-    for k, name in enumerate(candidates):
-        lo, hi = 2 * k, 2 * k + 1
-        if failed[lo] or failed[hi]:
-            continue
-        mid = np.hypot(0.5 * (east[lo] + east[hi]) - origin_east_m, 0.5 * (north[lo] + north[hi]) - origin_north_m)
-        if np.all(np.isfinite(mid)) and float(mid.max()) <= TRANSLATION_TOLERANCE_M:
-            keep.append(name)
-            vectors.append(np.column_stack([0.5 * (east[hi] - east[lo]), 0.5 * (north[hi] - north[lo])]))
-    while len(parameters) - len(keep) < 2 and keep:
-        keep.pop()
-        vectors.pop()
-    meshed = [n for n in parameters if n not in keep]
-    return meshed, keep, np.array(vectors).reshape(len(keep), len(altitudes_m), 2)
+    xy = np.stack([east, north], axis=2)  # (R, A, 2)
+    P = len(points)
+    deviation: dict[str, float] = {}
+    vectors: dict[str, FloatArray] = {}
+    at = 0
+    for name in parameters:
+        ref = xy[at : at + P - 1]  # the points themselves (k-th coordinate 0), the centre's known
+        lo, hi = xy[at + P - 1 : at + 2 * P - 1], xy[at + 2 * P - 1 : at + 3 * P - 1]
+        bad = failed[at : at + 3 * P - 1].any()
+        at += 3 * P - 1
+        centre = np.concatenate([[np.stack([origin_east_m, origin_north_m], axis=1)], ref])  # (P, A, 2)
+        half = 0.5 * (hi - lo)
+        mid = 0.5 * (hi + lo) - centre
+        dev = max(float(np.max(np.hypot(*(half - half[:1]).transpose(2, 0, 1)))),
+                  float(np.max(np.hypot(*mid.transpose(2, 0, 1)))))  # fmt: skip
+        deviation[name] = math.nan if bad or not math.isfinite(dev) else round(dev, 4)
+        vectors[name] = half[0]
+    limit, spent = ADDITIVITY_SHARE * tolerance_m, 0.0
+    additive = []
+    for n in sorted((n for n in parameters if math.isfinite(deviation[n])), key=lambda n: deviation[n]):
+        if spent + deviation[n] > limit:
+            break
+        additive.append(n)
+        spent += deviation[n]
+    # Keep the two least additive meshed if everything passed (a box needs a 2-face).
+    while d - len(additive) < 2 and additive:
+        additive.remove(max(additive, key=lambda n: deviation[n]))
+    meshed = [n for n in parameters if n not in additive]
+    half_vectors = np.array([vectors[n] for n in additive]).reshape(len(additive), len(altitudes_m), 2)
+    return meshed, additive, half_vectors, deviation
 
 
 def interior_check(
@@ -400,7 +435,9 @@ def compute_faces_tube(
     east0, north0, failed0 = _simulate(case, np.zeros((1, len(names))), alts)
     if failed0[0] or not (np.all(np.isfinite(east0[0])) and np.all(np.isfinite(north0[0]))):
         raise CaseError("case", "the nominal descent (u = 0) failed or did not cross every job altitude")
-    meshed, shifted, shifts = translation_parameters(case, names, settings.parameters, alts, east0[0], north0[0])
+    meshed, shifted, shifts, deviation = additive_parameters(
+        case, names, settings.parameters, alts, east0[0], north0[0], settings.tolerance_m, settings.seed
+    )
     mesh_columns = [names.index(n) for n in meshed]
     mesh_share = 0.6 if settings.mc_n > 0 else 0.95
     run = refine(
@@ -413,7 +450,8 @@ def compute_faces_tube(
     base = 0.01 + mesh_share
     n_failed = int(np.sum(~np.isfinite(run.east_m).all(axis=1)))
     method_metrics = {
-        "translations": shifted,
+        "swept": shifted,
+        "additivity_deviation_m": deviation,
         "mesh": {
             "parameters": meshed,
             "faces": len(run.mesh.faces),
@@ -436,7 +474,7 @@ def compute_faces_tube(
         tube,
         {
             "nominal": 2,
-            "translations": 2 * translation_count(settings.parameters),
+            "additivity_check": additivity_runs(len(settings.parameters)),
             "mesh": len(run.mesh.nodes),
             "interior_check": settings.check_n if check else 0,
         },

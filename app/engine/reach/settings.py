@@ -299,11 +299,11 @@ class TubeSettings(ResolvedModel):
     @property
     def overhead_simulations(self) -> int:
         """Simulations outside the boundary search: nominal crossings and trajectory, seeds (moead) or the
-        translation checks and the interior check (faces), Monte Carlo + its nominal."""
+        additivity and interior checks (faces), Monte Carlo + its nominal."""
         if self.method == "faces":
-            from app.engine.reach.faces import translation_count
+            from app.engine.reach.faces import additivity_runs
 
-            extra = self.check_n + 2 * translation_count(self.parameters)
+            extra = self.check_n + additivity_runs(len(self.parameters))
         else:
             extra = self.n_seeds
         return 2 + extra + (self.mc_n + 1 if self.mc_n > 0 else 0)
@@ -464,7 +464,8 @@ class TubeSettings(ResolvedModel):
             zones=job.zones,
             tolerance_m=DEFAULT_TOLERANCE_M if job.tolerance_m is None else float(job.tolerance_m),
         )
-        # The translations are checked at run time; the minimum assumes they pass (each is then not meshed).
+        # Additivity is checked at run time; the minimum counts on the horizontal offsets passing (they
+        # do by physics) and on every other parameter being meshed.
         meshed = max(2, sum(1 for n in parameters if n not in TRANSLATION_PARAMETERS))
         minimum = settings.overhead_simulations + base_nodes(meshed)
         if budget < minimum:
@@ -472,7 +473,7 @@ class TubeSettings(ResolvedModel):
                 "budget",
                 f"{budget} simulations cannot trace {len(parameters)} parameters with the faces method: at least "
                 f"{minimum} are needed ({base_nodes(meshed)} for the base mesh of the box's 2-faces, "
-                f"{settings.overhead_simulations} for the nominal runs, the translation and interior checks and the "
+                f"{settings.overhead_simulations} for the nominal runs, the additivity and interior checks and the "
                 "Monte Carlo check)",
             )
         return settings
