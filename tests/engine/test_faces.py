@@ -129,10 +129,10 @@ def test_interpolation_between_rings_follows_a_hole_that_closes() -> None:
 
 def test_the_budget_is_kept_and_a_short_one_names_its_minimum() -> None:
     model = PolarMap(half_span_deg=150.0, top=PolarShape(taper=True), ground=PolarShape(taper=True))
-    small = TubeSettings.from_job(model, {"altitudes_m": [5000], "n": 0, "budget": 300, "tolerance_m": 0.1})
+    small = TubeSettings.from_job(model, {"altitudes_m": [5000], "n": 0, "budget": 400, "tolerance_m": 0.1})
     result = compute_tube(model, small)
-    assert result.simulations["total"] <= 300
-    assert not result.method_metrics["converged"]  # 0.1 m is out of reach in 300 runs: said, not hidden
+    assert result.simulations["total"] <= 400
+    assert not result.method_metrics["converged"]  # 0.1 m is out of reach in 400 runs: said, not hidden
     with pytest.raises(CaseError) as err:
         TubeSettings.from_job(model, {"altitudes_m": [5000], "n": 0, "budget": 100})
     problem = err.value.problems[0]
@@ -153,3 +153,21 @@ def test_bad_faces_jobs_name_the_field(job: dict[str, Any], field_name: str) -> 
     with pytest.raises(CaseError) as err:
         TubeSettings.from_job(PolarMap(), {"altitudes_m": [5000], **job})
     assert field_name in [".".join(map(str, p.loc)) for p in err.value.problems], err.value.problems
+
+
+def test_a_parameter_that_only_shifts_is_swept_not_meshed() -> None:
+    """A C-shaped band moved east by a third parameter: swept by its segment (a Minkowski sum), and the
+    region is the union of the band's translates (built here from 401 shifted copies of the exact image)."""
+    from shapely import affinity
+
+    model = PolarMap(half_span_deg=120.0, shifts_m=(500.0,))
+    result = _tube(model, altitudes_m=[5000], tolerance_m=1.0)
+    assert result.method_metrics["swept"] == ["shift_0"]
+    assert result.method_metrics["additivity_deviation_m"]["shift_0"] < 1e-9
+    assert len(result.method_metrics["mesh"]["parameters"]) == 2
+    band = PolarMap(half_span_deg=120.0).exact_image(5000.0, n=4000)
+    reference = shapely.union_all([affinity.translate(band, dx, 0.0) for dx in np.linspace(-500.0, 500.0, 401)])
+    region = result.tube.ring_at(5000.0)
+    figures = accuracy_figures(region.geometry, np.asarray(reference.exterior.coords), reference)
+    assert figures["max_outside_m"] < 2.0 and figures["missed_share"] < 0.002, figures
+    assert figures["unreachable_share"] < 0.01, figures
