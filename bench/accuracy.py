@@ -24,6 +24,7 @@ Cases:
 * ``veer60``: CE-5 with the wind direction uncertain by +-60 degrees: a crescent, not star-shaped.
 * ``veer90``: CE-5 with a wind that veers by 180 degrees between 11 km and the ground, a
   +-90-degree direction and +-30 % speed uncertainty: a wide C that wraps round its nominal point.
+* ``spin``: CE-5 with the wind direction unknown (+-180 degrees): an annulus, a set with a hole.
 
 Usage:
     python bench/accuracy.py                       # all cases, faces method
@@ -47,6 +48,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from bench.machine import cpu_model
 
 CE5 = Path(__file__).resolve().parent.parent / "app" / "engine" / "cases" / "ce5.json"
+#: Reference cells of a case where the default grid is too coarse for its arcs ("*": every other
+#: parameter): the full circle of ``spin`` at 18 km radius needs 192 cells for a 2.4 m chord error.
+CASE_CELLS: dict[str, dict[str, int]] = {"spin": {"wind_direction_deg": 192, "*": 4}}
+#: Every other case: 96 cells along the wind direction (a +-90 degree arc of 8 km radius: 1.1 m).
+DEFAULT_CELLS: dict[str, int] = {"wind_direction_deg": 96}
 
 
 def case_spec(name: str) -> dict[str, Any]:
@@ -65,6 +71,8 @@ def case_spec(name: str) -> dict[str, Any]:
             "speed_mps": [12.0, 16.0, 20.0, 24.0, 28.0, 30.0],
             "direction_from_deg": [90.0, 126.0, 162.0, 198.0, 234.0, 270.0],
         }
+    elif name == "spin":
+        unc["wind_direction_deg"]["half_width"] = 180.0
     elif name != "ce5":
         raise SystemExit(f"unknown case {name!r}")
     return spec
@@ -93,7 +101,8 @@ def measure(
     columns = [names.index(n) for n in settings.parameters]
     hw = np.array([case.uncertainty[c].half_width for c in columns])
     t1 = time.perf_counter()
-    per_axis = [fine.get(names[c], cells) for c in columns]
+    own = CASE_CELLS.get(name, DEFAULT_CELLS)
+    per_axis = [fine.get(names[c], own.get(names[c], own.get("*", cells))) for c in columns]
     east, north, regions = grid_reference(case, columns, hw, len(names), list(settings.altitudes_m), per_axis, interior)
     ref_s = time.perf_counter() - t1
     altitudes = []
@@ -144,13 +153,14 @@ def measure(
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--cases", default="ce5,veer60,veer90")
+    ap.add_argument("--cases", default="ce5,veer60,veer90,spin")
     ap.add_argument("--method", default="faces", choices=["faces", "moead"])
     ap.add_argument("--budget", type=int, default=None, help="job budget (default: the method's default)")
     ap.add_argument("--cells", type=int, default=8, help="reference grid cells along each parameter of every 2-face")
     ap.add_argument(
-        "--fine", default="wind_direction_deg:96",
-        help="NAME:CELLS,... finer reference cells along parameters whose effect turns (default the wind direction)",
+        "--fine", default="",
+        help="NAME:CELLS,... reference cells along a parameter (default: 96 along the wind direction, "
+        "a case's own in CASE_CELLS)",
     )
     ap.add_argument("--interior", type=int, default=4000, help="random reference points inside the box")
     args = ap.parse_args()

@@ -131,12 +131,12 @@ def mesh_region(view: MeshView, east_m: FloatArray, north_m: FloatArray) -> Any:
 def traced_region(
     view: MeshView, east_m: FloatArray, north_m: FloatArray, protrude_m: float = 0.0
 ) -> tuple[Any, list[int]]:
-    """:func:`mesh_region`, and the faces traced by their triangles whose image reaches out of the others'.
+    """:func:`mesh_region`, and the folding faces whose image reaches out of the others'.
 
     First the faces whose image is the inside of their mapped perimeter; then, for each face that
     folds (or whose perimeter crosses itself), the union of its triangles that are not inside the
-    first union already. Such a face is returned when what it adds is wider than ``protrude_m``
-    somewhere: only there does its fold shape the boundary (refinement looks at its cells only then).
+    first union already. A folding face is returned when what it adds is wider than ``protrude_m``
+    somewhere: only there does a fold shape the boundary (refinement looks at its cells only then).
     """
     import shapely
     from shapely.geometry.polygon import orient
@@ -167,6 +167,11 @@ def traced_region(
             continue
         added = shapely.union_all(tris)
         extra.append(added)
+        if not fold[f]:
+            # No fold, only a perimeter that meets itself (a +-180 degree wind direction): a local
+            # homeomorphism maps the face's inside into the inside of its image, so the boundary is
+            # still the perimeter's image, refined by segments like any other.
+            continue
         outside = added.difference(base)
         if not outside.is_empty and not outside.buffer(-0.5 * protrude_m).is_empty:
             protruding.append(f)
