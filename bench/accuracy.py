@@ -78,6 +78,18 @@ def case_spec(name: str) -> dict[str, Any]:
     return spec
 
 
+def star_shaped(region: Any, origin_east_m: float, origin_north_m: float, n: int = 720) -> bool:
+    """Whether every segment from O^H to a point of the region's boundary stays in it (within 1 m)."""
+    import numpy as np
+    import shapely
+
+    boundary = region.boundary
+    pts = shapely.get_coordinates([boundary.interpolate(t, normalized=True) for t in np.linspace(0, 1, n)])
+    o = np.broadcast_to([origin_east_m, origin_north_m], pts.shape)
+    lines = shapely.linestrings(np.stack([o, pts], axis=1))
+    return bool(np.all(shapely.covers(region.buffer(1.0), lines)))
+
+
 def measure(
     name: str, method: str, budget: int | None, cells: int, fine: dict[str, int], interior: int
 ) -> dict[str, Any]:
@@ -125,7 +137,8 @@ def measure(
                 "reference_area_km2": round(fig["reference_area_m2"] / 1e6, 4),
                 "parts": getattr(ring, "n_parts", 1),
                 "holes": getattr(ring, "n_holes", 0),
-                "not_star_shaped": bool(regions[a].area < 0.999 * regions[a].convex_hull.area),
+                "convex": bool(regions[a].area >= 0.999 * regions[a].convex_hull.area),
+                "star_shaped_about_nominal": star_shaped(regions[a], ring.origin_east_m, ring.origin_north_m),
             }
         )
     metrics = result.metrics()
