@@ -43,12 +43,11 @@ def plot_tube_3d(result: TubeResult, path: Path, step_m: float = 250.0) -> Path:
     ax = fig.add_subplot(111, projection="3d")
     if hi > lo:
         for h in np.arange(lo, hi, step_m)[1:]:
-            ring = tube.ring_at(float(h))
-            e, n = np.r_[ring.east_m, ring.east_m[:1]], np.r_[ring.north_m, ring.north_m[:1]]
-            ax.plot(e / 1e3, n / 1e3, np.full(e.size, h / 1e3), color="tab:blue", alpha=0.25, lw=0.6)
+            for e, n in _outlines(tube.ring_at(float(h))):
+                ax.plot(e / 1e3, n / 1e3, np.full(e.size, h / 1e3), color="tab:blue", alpha=0.25, lw=0.6)
     for ring in tube.rings:
-        e, n = np.r_[ring.east_m, ring.east_m[:1]], np.r_[ring.north_m, ring.north_m[:1]]
-        ax.plot(e / 1e3, n / 1e3, np.full(e.size, ring.altitude_m / 1e3), color="tab:red", lw=1.6)
+        for e, n in _outlines(ring):
+            ax.plot(e / 1e3, n / 1e3, np.full(e.size, ring.altitude_m / 1e3), color="tab:red", lw=1.6)
     ax.plot(
         result.nominal_east_m / 1e3,
         result.nominal_north_m / 1e3,
@@ -57,7 +56,7 @@ def plot_tube_3d(result: TubeResult, path: Path, step_m: float = 250.0) -> Path:
         lw=1.2,
         label="nominal trajectory",
     )
-    ax.plot([], [], color="tab:red", label="reachable boundary (MOEA/D)")
+    ax.plot([], [], color="tab:red", label=f"reachable boundary ({_method(result)})")
     ax.plot([], [], color="tab:blue", alpha=0.5, label=f"interpolated every {step_m:g} m")
     ax.set_xlabel("east (km)")
     ax.set_ylabel("north (km)")
@@ -68,6 +67,17 @@ def plot_tube_3d(result: TubeResult, path: Path, step_m: float = 250.0) -> Path:
     fig.savefig(path, dpi=120)
     plt.close(fig)
     return path
+
+
+def _outlines(ring: Any) -> list[tuple[Any, Any]]:
+    """Closed east/north outlines of a ring: its one loop, or every exterior and hole of a faces region."""
+    if hasattr(ring, "polygons_m"):
+        return [(r[:, 0], r[:, 1]) for rings in ring.polygons_m() for r in rings]
+    return [(np.r_[ring.east_m, ring.east_m[:1]], np.r_[ring.north_m, ring.north_m[:1]])]
+
+
+def _method(result: TubeResult) -> str:
+    return "MOEA/D" if result.settings.method == "moead" else "2-faces of the box"
 
 
 def plot_altitude(result: TubeResult, altitude_m: float, path: Path) -> Path:
@@ -89,8 +99,11 @@ def plot_altitude(result: TubeResult, altitude_m: float, path: Path) -> Path:
     mc_e, mc_n = result.mc_east_m[k], result.mc_north_m[k]
     if len(mc_e):
         ax.scatter(mc_e / 1e3, mc_n / 1e3, s=3, color="tab:blue", alpha=0.5, label=f"Monte Carlo ({len(mc_e)})")
-    e, n = np.r_[ring.east_m, ring.east_m[:1]], np.r_[ring.north_m, ring.north_m[:1]]
-    ax.plot(e / 1e3, n / 1e3, color="tab:red", lw=1.5, label="reachable boundary (MOEA/D)")
+    outlines = _outlines(ring)
+    for j, (oe, on) in enumerate(outlines):
+        label = f"reachable boundary ({_method(result)})" if j == 0 else None
+        ax.plot(oe / 1e3, on / 1e3, color="tab:red", lw=1.5, label=label)
+    e, n = np.concatenate([o[0] for o in outlines]), np.concatenate([o[1] for o in outlines])
     ax.plot(result.nominal_east_m / 1e3, result.nominal_north_m / 1e3, color="k", lw=1.0, label="nominal trajectory")
     ax.plot(ring.origin_east_m / 1e3, ring.origin_north_m / 1e3, "k+", ms=10, label="$O^H$ (u = 0)")
     # Frame on the ring and cloud, not on the whole nominal trajectory.
