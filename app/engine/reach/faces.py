@@ -6,19 +6,23 @@ F_H^-1(y) in B; where F_H has full rank on the open k-faces of B with k >= 3 the
 dimension k - 2 whose ends lie on lower faces, so following it down reaches a 2-face: every point of
 the image is the image of a point of the 2-skeleton. For a linear map this is exact (a vertex of the
 polytope {u in B : A u = y} has at least d - 2 active bounds), and the boundary of the image is the
-image of edges and of fold curves inside 2-faces. The method therefore
+image of edges and of fold curves inside 2-faces. The method (:func:`compute_faces_tube`) therefore
 
-1. meshes every 2-face with square cells (:class:`app.engine.reach.facemesh.FaceMesh`, 3 x 3 nodes
-   per face to start) and simulates every node once (each simulation crosses every job altitude);
-2. traces the region at each altitude as the union of the faces' images (:func:`app.engine.region.mesh_region`);
-3. refines where the boundary is uncertain, in rounds of one ``simulate_batch``: a leaf cell whose
-   image comes within its own size (plus its error) of the region's boundary at some altitude, and
-   whose error estimate exceeds ``tolerance_m``, is split into four. The error of a split cell's
-   children is a quarter of the largest distance between a new node's crossing and the straight-line
-   (bilinear) prediction from the parent's corners (a chord's sagitta falls with the square of its
-   length), measured over every altitude. Cells are split largest error first until the budget is
-   spent or nothing is left above the tolerance;
-4. checks the 2-skeleton argument with random points inside the box: their distance outside the
+1. sweeps the parameters whose effect is the same shift everywhere in the box (checked by
+   :func:`additive_parameters`; a horizontal offset is one) instead of meshing them: the image is
+   the meshed part's image swept by their segments (a Minkowski sum);
+2. meshes every 2-face of the other parameters with square cells
+   (:class:`app.engine.reach.facemesh.FaceMesh`, 3 x 3 nodes per face to start) and simulates every
+   node once (each simulation crosses every job altitude);
+3. traces the region at each altitude as the union of the faces' images
+   (:func:`app.engine.region.traced_region`);
+4. refines where the boundary is uncertain (:func:`refine`), in rounds of one ``simulate_batch``:
+   perimeter segments (pieces of box edges) near the boundary are halved, and the cells of faces
+   that fold are split where the fold shapes the boundary; a new piece's error is a quarter of the
+   largest distance between the new node's crossing and its straight-line prediction (a chord's
+   sagitta falls with the square of its length), over every altitude; largest error first, until
+   the budget is spent or nothing near the boundary is left above the tolerance;
+5. checks the 2-skeleton argument with random points inside the box: their distance outside the
    region is reported (``interior_check`` in metrics.json), not hidden.
 """
 
@@ -31,6 +35,7 @@ from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from app.engine.errors import CaseError
 from app.engine.reach.facemesh import FaceMesh
@@ -128,7 +133,7 @@ def _cell_distance(region: Any, quads_xy: FloatArray) -> FloatArray:
     return out
 
 
-def _segments(view: MeshView) -> FloatArray:
+def _segments(view: MeshView) -> NDArray[np.int64]:
     """Every segment of every face's perimeter (a piece of a box edge), as sorted (a, b) node pairs."""
     pairs = [np.column_stack([loop, np.roll(loop, -1)]) for loop in view.loops if len(loop) >= 2]
     seg = np.sort(np.vstack(pairs), axis=1)
