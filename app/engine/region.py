@@ -24,8 +24,6 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from app.engine.errors import CaseError
-
 if TYPE_CHECKING:
     from app.engine.reach.facemesh import FaceMesh
 
@@ -397,16 +395,12 @@ class RegionTube:
         CaseError
             If the altitude is outside [lowest, highest].
         """
-        alts = np.array(self.altitudes_m)
-        h = float(altitude_m)
-        if not math.isfinite(h) or h < alts[0] - 1e-9 or h > alts[-1] + 1e-9:
-            raise CaseError(
-                "altitude_m", f"{altitude_m!r} is outside the tube's altitudes [{alts[0]:g}, {alts[-1]:g}] m"
-            )
-        k = int(np.clip(np.searchsorted(alts, h, side="right") - 1, 0, len(alts) - 1))
-        if k == len(alts) - 1 or math.isclose(h, alts[k], abs_tol=1e-9):
+        from app.engine.tube import bracket
+
+        k, w = bracket(self.altitudes_m, altitude_m)
+        if w == 0.0:
             return self.regions[k]
-        w = (h - alts[k]) / (alts[k + 1] - alts[k])
+        h = float(altitude_m)
         e = (1 - w) * self.east_m[:, k] + w * self.east_m[:, k + 1]
         n = (1 - w) * self.north_m[:, k] + w * self.north_m[:, k + 1]
         oe = (1 - w) * self.origins_east_m[k] + w * self.origins_east_m[k + 1]

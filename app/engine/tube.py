@@ -371,18 +371,11 @@ class Tube:
         CaseError
             If the altitude is outside [lowest, highest] ring altitude.
         """
-        alts = np.array(self.altitudes_m)
+        k, w = bracket(self.altitudes_m, altitude_m)
+        if w == 0.0:
+            return self.rings[k]
         h = float(altitude_m)
-        if not math.isfinite(h) or h < alts[0] - 1e-9 or h > alts[-1] + 1e-9:
-            raise CaseError(
-                "altitude_m", f"{altitude_m!r} is outside the tube's altitudes [{alts[0]:g}, {alts[-1]:g}] m"
-            )
-        k = int(np.clip(np.searchsorted(alts, h, side="right") - 1, 0, len(alts) - 1))
-        if k == len(alts) - 1 or math.isclose(h, alts[k], abs_tol=1e-9):
-            exact = self.rings[k]
-            return exact
         lo, hi = self.rings[k], self.rings[k + 1]
-        w = (h - lo.altitude_m) / (hi.altitude_m - lo.altitude_m)
         return Ring(
             altitude_m=h,
             origin_east_m=(1 - w) * lo.origin_east_m + w * hi.origin_east_m,
@@ -391,6 +384,26 @@ class Tube:
             radius_m=(1 - w) * lo.radius_m + w * hi.radius_m,
             n_candidates=0,
         )
+
+
+def bracket(altitudes_m: Sequence[float], altitude_m: float) -> tuple[int, float]:
+    """Where an altitude lies among increasing ring altitudes: (k, w) with h = (1 - w) h_k + w h_k+1.
+
+    w is 0 at a ring altitude (k is then that ring's index).
+
+    Raises
+    ------
+    CaseError
+        If the altitude is outside [lowest, highest] ring altitude.
+    """
+    alts = np.asarray(altitudes_m, dtype=np.float64)
+    h = float(altitude_m)
+    if not math.isfinite(h) or h < alts[0] - 1e-9 or h > alts[-1] + 1e-9:
+        raise CaseError("altitude_m", f"{altitude_m!r} is outside the tube's altitudes [{alts[0]:g}, {alts[-1]:g}] m")
+    k = int(np.clip(np.searchsorted(alts, h, side="right") - 1, 0, len(alts) - 1))
+    if k == len(alts) - 1 or math.isclose(h, alts[k], abs_tol=1e-9):
+        return k, 0.0
+    return k, (h - alts[k]) / (alts[k + 1] - alts[k])
 
 
 def inside_share(ring: Ring | Region, east_m: FloatArray, north_m: FloatArray) -> float:

@@ -171,9 +171,16 @@ class TubeResult:
             "frames_deg": list(s.frames_deg),
             "initial": s.initial,
             "n_seeds": s.n_seeds,
+            **self._common_metrics(),
+        }
+        return dict(with_crossing_utc(doc, self.deployment_utc))
+
+    def _common_metrics(self) -> dict[str, Any]:
+        """What metrics.json says of every method after its own fields: run, settings, altitudes, day."""
+        return {
             "wall_time_s": self.wall_time_s,
             "workers": self.workers,
-            "settings": s.to_dict(),
+            "settings": self.settings.to_dict(),
             "altitudes": [
                 {**m.to_dict(), **(self.live.window_properties(m.altitude_m) if self.live else {})}
                 for m in self.altitude_metrics
@@ -181,7 +188,6 @@ class TubeResult:
             **(self.live.summary() if self.live else {}),
             **self.day,
         }
-        return dict(with_crossing_utc(doc, self.deployment_utc))
 
     def _faces_metrics(self) -> dict[str, Any]:
         s = self.settings
@@ -200,15 +206,7 @@ class TubeResult:
             "mc_n": s.mc_n,
             "mc_seed": s.mc_seed,
             **self.method_metrics,
-            "wall_time_s": self.wall_time_s,
-            "workers": self.workers,
-            "settings": s.to_dict(),
-            "altitudes": [
-                {**m.to_dict(), **(self.live.window_properties(m.altitude_m) if self.live else {})}
-                for m in self.altitude_metrics
-            ],
-            **(self.live.summary() if self.live else {}),
-            **self.day,
+            **self._common_metrics(),
         }
         return dict(with_crossing_utc(doc, self.deployment_utc))
 

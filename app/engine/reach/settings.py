@@ -132,6 +132,38 @@ def seed_design(initial: str, n_parameters: int) -> FloatArray:
     return np.vstack(rows)
 
 
+def _seeds_and_check(job: JobSettings) -> tuple[int, int, int]:
+    """The job's seed, Monte Carlo check size and the check's seed (derived from the seed when not given).
+
+    Raises
+    ------
+    CaseError
+        ``n`` outside the check's limit.
+    """
+    seed = DEFAULT_SEED if job.seed is None else job.seed
+    mc_n = DEFAULT_MONTECARLO_N if job.n is None else job.n
+    if not _MC_N.contains(mc_n):
+        raise CaseError.of([Problem(("n",), _MC_N.problem(mc_n))])
+    mc_seed = job.mc_seed
+    if mc_seed is None:
+        mc_seed = int(np.random.SeedSequence([seed, 0x4D43]).generate_state(1)[0])
+    return seed, mc_n, mc_seed
+
+
+def _common_fields(job: JobSettings, parameters: tuple[str, ...], altitudes: tuple[float, ...]) -> dict[str, Any]:
+    """The settings every method resolves alike: decision vector, altitudes, seeds, check size, grid, zones."""
+    seed, mc_n, mc_seed = _seeds_and_check(job)
+    return {
+        "altitudes_m": altitudes,
+        "parameters": parameters,
+        "seed": seed,
+        "mc_n": mc_n,
+        "mc_seed": mc_seed,
+        "n_angles": DEFAULT_N_ANGLES if job.n_angles is None else job.n_angles,
+        "zones": job.zones,
+    }
+
+
 def _subproblem_cost(population: int, generations: int) -> int:
     """Most simulations one subproblem is charged: its population x (generations + 1) evaluations.
 
@@ -368,13 +400,7 @@ class TubeSettings(ResolvedModel):
         defaulted = job.budget is None and job.population is None and job.generations is None
         if defaulted and default_budget is not None:
             job = job.model_copy(update={"budget": default_budget})
-        seed = DEFAULT_SEED if job.seed is None else job.seed
-        mc_n = DEFAULT_MONTECARLO_N if job.n is None else job.n
-        if not _MC_N.contains(mc_n):
-            raise CaseError.of([Problem(("n",), _MC_N.problem(mc_n))])
-        mc_seed = job.mc_seed
-        if mc_seed is None:
-            mc_seed = int(np.random.SeedSequence([seed, 0x4D43]).generate_state(1)[0])
+        _, mc_n, _ = _seeds_and_check(job)  # the check size decides the run; _common_fields keeps the seeds
         n_sub = 4 * len(FRAMES_DEG) * len(altitudes)
         overhead = 2 + (mc_n + 1 if mc_n > 0 else 0)
         d = len(parameters)
@@ -400,20 +426,14 @@ class TubeSettings(ResolvedModel):
             note = f"default {note}"
         return TubeSettings(
             method="moead",
-            altitudes_m=altitudes,
-            parameters=parameters,
+            **_common_fields(job, parameters, altitudes),
             population=pop,
             generations=gen,
             budget=job.budget,
-            seed=seed,
-            mc_n=mc_n,
-            mc_seed=mc_seed,
-            n_angles=DEFAULT_N_ANGLES if job.n_angles is None else job.n_angles,
             initial=initial,
             requested_population=job.population,
             requested_generations=job.generations,
             budget_note=note,
-            zones=job.zones,
         )
 
     @staticmethod
@@ -437,10 +457,6 @@ class TubeSettings(ResolvedModel):
                 Problem(("parameters",), f"the faces method needs at least 2 parameters, got {len(parameters)} "
                         "(a single parameter's image is a curve; use method moead)")
             )  # fmt: skip
-        seed = DEFAULT_SEED if job.seed is None else job.seed
-        mc_n = DEFAULT_MONTECARLO_N if job.n is None else job.n
-        if not _MC_N.contains(mc_n):
-            problems.append(Problem(("n",), _MC_N.problem(mc_n)))
         if problems:
             raise CaseError.of(problems)
         budget = job.budget
@@ -448,20 +464,11 @@ class TubeSettings(ResolvedModel):
         if budget is None:
             budget = DEFAULT_FACES_BUDGET if default_budget is None else min(DEFAULT_FACES_BUDGET, default_budget)
             note = f"default budget {budget}"
-        mc_seed = job.mc_seed
-        if mc_seed is None:
-            mc_seed = int(np.random.SeedSequence([seed, 0x4D43]).generate_state(1)[0])
         settings = TubeSettings(
             method="faces",
-            altitudes_m=altitudes,
-            parameters=parameters,
+            **_common_fields(job, parameters, altitudes),
             budget=budget,
-            seed=seed,
-            mc_n=mc_n,
-            mc_seed=mc_seed,
-            n_angles=DEFAULT_N_ANGLES if job.n_angles is None else job.n_angles,
             budget_note=note,
-            zones=job.zones,
             tolerance_m=DEFAULT_TOLERANCE_M if job.tolerance_m is None else float(job.tolerance_m),
         )
         # Additivity is checked at run time; the minimum counts on the horizontal offsets passing (they
