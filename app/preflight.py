@@ -330,5 +330,8 @@ def estimate(resolved: ResolvedJob, worker_processes: int | None = None) -> dict
         seconds += resolved.settings.planned_evaluations * per_evaluation
         out["method"] = resolved.settings.method
         out["optimiser_s_per_evaluation"] = round(per_evaluation, 6)
+        if resolved.settings.method == "faces":
+            # The budget bounds the run; refinement stops earlier once the boundary is within tolerance.
+            out["simulations_bound"] = "at most"
     out["estimated_s"] = round(seconds / processes, 3)
     return out

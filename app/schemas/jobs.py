@@ -190,6 +190,11 @@ class EstimatePublic(BaseModel):
         description="Seconds of the tube optimiser's own work per objective evaluation, measured once per API "
         "process (tube jobs only).",
     )
+    simulations_bound: Literal["at most"] | None = Field(
+        default=None,
+        description="'at most' for a faces tube: the budget bounds its run and refinement usually stops well "
+        "below it, once the boundary is within tolerance_m (estimated_s is then an upper bound too).",
+    )
     settings: dict[str, Any] = Field(description="The job's resolved settings, every default filled in.")
 
 

@@ -49,7 +49,7 @@ def test_the_default_tube_job_is_the_faces_method_and_says_its_cost(client: Test
     est = res.json()
     assert est["method"] == "faces"
     assert est["budget"] == DEFAULT_FACES_BUDGET  # the job's own budget, not the server cap
-    assert est["simulations"] == DEFAULT_FACES_BUDGET  # at most: refinement may stop earlier
+    assert est["simulations"] == DEFAULT_FACES_BUDGET and est["simulations_bound"] == "at most"  # may stop earlier
     assert est["settings"]["budget"] == DEFAULT_FACES_BUDGET and est["settings"]["budget_note"].startswith("default")
     assert est["estimated_s"] > 0 and est["rate_descents_per_s"] > 0
     # The paper's run is still there when asked for by its population and generations.

@@ -274,9 +274,10 @@ async function estimate() {
   }
   var d = res.data;
   state.lastEstimate = d;
-  line.textContent = "Cost: " + (d.simulations !== undefined ? fmtInt(d.simulations) + " simulations" : "?") +
+  var upTo = d.simulations_bound === "at most" ? "up to " : "";
+  line.textContent = "Cost: " + (d.simulations !== undefined ? upTo + fmtInt(d.simulations) + " simulations" : "?") +
     (d.budget ? " (budget " + fmtInt(d.budget) + ")" : "") +
-    (d.estimated_s !== undefined && d.estimated_s !== null ? ", about " + fmtDuration(d.estimated_s) + " on this server" : "") + ".";
+    (d.estimated_s !== undefined && d.estimated_s !== null ? ", " + (upTo ? "at most about " : "about ") + fmtDuration(d.estimated_s) + " on this server" : "") + ".";
   defaults.textContent = "Empty fields take the server's defaults" +
     (d.method ? ": method " + (typeof d.method === "string" ? d.method : JSON.stringify(d.method)) : "") +
     (d.simulations !== undefined ? ", " + fmtInt(d.simulations) + " simulations" : "") + ".";
