@@ -248,3 +248,25 @@ def test_eta_is_shown_when_the_status_carries_it(page: tuple[Any, PageRecord], l
     assert "ETA 2 min 05 s" in text
     assert "running 1 min 05 s" in text
     assert "? / 9,000 simulations" in text
+
+
+def test_the_method_and_its_tolerance_go_in_the_job_and_a_mismatch_is_shown_at_the_field(
+    page: tuple[Any, PageRecord], live_server: LiveServer
+) -> None:
+    """Empty: the server's default (faces), priced 'up to'. moead with a tolerance: the server's 422 at the field."""
+    pg, record = page
+    fresh(pg, live_server.url)
+    pg.wait_for_function("document.getElementById('estimate').textContent.includes('simulations')")
+    estimate = pg.inner_text("#estimate")
+    assert "up to" in estimate, estimate  # a faces job's budget is a bound, not its cost
+    pg.fill("#api-key", API_KEY)
+    pg.select_option("#job-method", "moead")
+    pg.fill("#job-tolerance", "5")
+    with pg.expect_response(lambda r: r.url.endswith("/api/v1/jobs") and r.request.method == "POST") as info:
+        pg.click("#submit-job")
+    body = info.value.request.post_data_json
+    assert body["spec"]["job"]["method"] == "moead" and body["spec"]["job"]["tolerance_m"] == 5
+    assert info.value.status == 422
+    pg.wait_for_selector("#submit-problems li[data-path='spec.job.tolerance_m']")
+    assert "faces" in field_error(pg, "#job-tolerance")
+    assert record.errors == []

@@ -62,6 +62,8 @@ export function fillForm(spec) {
   $("job-altitudes").value = (job.altitudes_m || defaultAltitudes(spec)).join(", ");
   // Job settings stay empty unless the case sets them: the server's defaults (its fast method) apply.
   JOB_FIELDS.forEach(function (f) { $(f[1]).value = job[f[0]] !== undefined ? job[f[0]] : ""; });
+  $("job-method").value = job.method || "";
+  $("job-tolerance").value = job.tolerance_m !== undefined ? job.tolerance_m : "";
   var dep = spec.deployment || {};
   DEPLOYMENT_FIELDS.forEach(function (f) { $(f[1]).value = dep[f[0]] !== undefined ? dep[f[0]] : ""; });
   $("dep-utc").value = dep.utc || "";
@@ -124,6 +126,8 @@ export function fieldFor(loc) {
     if (l[2] === "altitudes_m") return $("job-altitudes");
     if (l[2] === "parameters") return $("uncertainty-table");
     var f = JOB_FIELDS.filter(function (x) { return x[0] === l[2]; })[0];
+    if (l[2] === "method") return $("job-method");
+    if (l[2] === "tolerance_m") return $("job-tolerance");
     return f ? $(f[1]) : null;
   }
   return null;
@@ -234,6 +238,14 @@ export function readForm() {
     var v = integer(f[1], "spec.job." + f[0], f[2], f[3]);
     if (v === undefined) delete job[f[0]]; else job[f[0]] = v;
   });
+  // The method and the faces tolerance: empty is the server's default; the server checks the range
+  // (0.1 m to 10 km) and which method a field belongs to, and names the field.
+  var method = $("job-method").value;
+  if (method) job.method = method; else delete job.method;
+  var tol = $("job-tolerance").value.trim();
+  if (tol === "") delete job.tolerance_m;
+  else if (!isFinite(Number(tol)) || Number(tol) <= 0) bad($("job-tolerance"), "spec.job.tolerance_m", "Tolerance must be a number > 0 (metres)");
+  else job.tolerance_m = Number(tol);
   if (chosen.length) job.parameters = chosen; else delete job.parameters;
   readDayInputs(spec, job, bad);
   if (Object.keys(job).length) spec.job = job; else delete spec.job;
