@@ -315,7 +315,7 @@ def example_jobs() -> dict[str, tuple[str, dict[str, Any]]]:
         ),
         JobKind.sensitivity.value: ("Sobol' indices, N = 64", {"n": 64, "seed": 2}),
         JobKind.tube.value: (
-            "A small reachable tube at 3 km",
-            {"altitudes_m": [3000], "population": 20, "generations": 10, "n": 200, "seed": 3},
+            "A reachable tube at 3 km and the ground, exact for any shape (the faces method, 1 m tolerance)",
+            {"altitudes_m": [3000, 1000], "method": "faces", "tolerance_m": 1.0, "n": 200, "seed": 3},
         ),
     }
