@@ -2,7 +2,7 @@
  * arrow, metric and nautical scale bars, the legend. Each is a Leaflet control or a map handler. */
 
 import { state } from "./state.js";
-import { distanceBearing, insideRing } from "./geo.js";
+import { distanceBearing, insideRegion } from "./geo.js";
 import { $, el, svg, copyText, escapeHtml, fmtAlt, fmtDistance, fmtLatLon } from "./util.js";
 
 // ---------------------------------------------------------------- cursor position
@@ -43,12 +43,15 @@ function wrapLon(lon) { return ((lon + 540) % 360) - 180; }
 
 // ---------------------------------------------------------------- click to copy
 
-/** Rings (of the shown result) that contain a point: what a team asks of a point on the map. */
+/**
+ * Rings (of the shown result) that contain a point: what a team asks of a point on the map. A ring
+ * of several parts holds the point when one part does, and a point in a hole is outside.
+ */
 function ringsAt(latlng) {
   var res = state.result;
   if (!res) return [];
   var pt = [latlng.lng, latlng.lat];
-  return res.rings.filter(function (r) { return insideRing(pt, r.coords); })
+  return res.rings.filter(function (r) { return insideRegion(pt, r.polys); })
     .map(function (r) { return r.alt; }).sort(function (a, b) { return a - b; });
 }
 

@@ -73,6 +73,24 @@ export function insideRing(pt, ring) {
 }
 
 /**
+ * Area in m² of a region given as polygons of open rings ([[exterior, hole, ...], ...], [lon, lat]
+ * pairs): every exterior less its holes. For a result without an area property; the engine's own
+ * area (ring_area_m2, area_m2) is what the page shows when the feature carries it.
+ */
+export function regionArea(polys) {
+  return polys.reduce(function (sum, poly) {
+    return sum + poly.reduce(function (s, ring, k) { return s + (k === 0 ? 1 : -1) * ringArea(ring); }, 0);
+  }, 0);
+}
+
+/** Is [lon, lat] inside a region of polygons with holes (even-odd over every ring of every part)? */
+export function insideRegion(pt, polys) {
+  var inside = false;
+  polys.forEach(function (poly) { poly.forEach(function (ring) { if (insideRing(pt, ring)) inside = !inside; }); });
+  return inside;
+}
+
+/**
  * Ring at any altitude between the computed ones. The engine puts every ring on one angular grid
  * (vertex j of each ring lies at the same angle about that ring's nominal point), so blending
  * vertex j of the two neighbouring rings linearly in altitude is the interpolated boundary.

@@ -8,11 +8,11 @@
 
 import { state } from "./state.js";
 import { PALETTES, colourAt } from "./palette.js";
-import { equivalentRadius, openRing, ringArea, toLatLngs } from "./geo.js";
+import { equivalentRadius, openRing, regionArea, toLatLngs } from "./geo.js";
 import { showLegend } from "./controls.js";
 import { setUpSlider } from "./slider.js";
 import { showSensitivity, hideSensitivity } from "./sensitivity.js";
-import { $, el, escapeHtml, fmtAlt, fmtArea, fmtDistance, fmtInt, fmtLatLon, fmtShare, fmtT, num } from "./util.js";
+import { $, el, escapeHtml, fmtAlt, fmtArea, fmtDistance, fmtInt, fmtLatLon, fmtShape, fmtShare, fmtT, num } from "./util.js";
 
 var ACCENTS = PALETTES.accents;
 // Group -> the checkbox that shows or hides it (the altitude toggles are built per result).
@@ -33,6 +33,7 @@ export function roleOf(feature) {
   }
   if (kind === "ring") return "ring";
   if (kind === "ring_grid") return "ring_grid";
+  if (kind === "ring_level") return "ring_level";
   if (HULL_KINDS.indexOf(kind) >= 0) return "hull";
   if (CLOUD_KINDS.indexOf(kind) >= 0) return "cloud";
   if (kind === "nominal") return type === "LineString" || type === "MultiLineString" ? "track" : "point";
@@ -106,10 +107,24 @@ function timesLine(p) {
   return "<br>crossing " + parts.join(", ") + utc;
 }
 
-function polygonTooltip(role, p, label, area) {
+/**
+ * A polygon feature's parts and holes: its n_parts / n_holes properties (the faces method's), else
+ * counted from the geometry. `polys` is [[exterior, hole, ...], ...].
+ */
+export function shapeOf(p, polys) {
+  var holes = polys.reduce(function (sum, poly) { return sum + poly.length - 1; }, 0);
+  return {
+    parts: num(p.n_parts) !== null ? p.n_parts : polys.length,
+    holes: num(p.n_holes) !== null ? p.n_holes : holes,
+  };
+}
+
+function polygonTooltip(role, p, label, area, shape) {
   var html = "<b>" + escapeHtml(label) + "</b>";
   if (role === "ring" || role === "hull" || role === "probability") {
     html += "<br>area " + fmtArea(area) + " · radius ≈ " + fmtDistance(equivalentRadius(area)) + " (equal area)";
+    // A region of several parts or with holes says so: its area is the parts' less the holes'.
+    if (shape.parts !== 1 || shape.holes !== 0) html += "<br>" + fmtShape(shape.parts, shape.holes);
     if (num(p.max_radius_m) !== null) html += "<br>farthest " + fmtDistance(p.max_radius_m) + " from the nominal point";
   }
   if (role === "ring") {
@@ -281,9 +296,10 @@ export function showResult(fc, job) {
     var p = f.properties || {}, role = roleOf(f), alt = num(p.altitude_m);
     var multi = f.geometry.type === "MultiPolygon";
     var polys = multi ? f.geometry.coordinates : [f.geometry.coordinates];
-    var exteriors = polys.map(function (poly) { return openRing(poly[0]); });
-    var area = num(p.ring_area_m2) !== null ? p.ring_area_m2 : num(p.area_m2) !== null ? p.area_m2
-      : exteriors.reduce(function (sum, ring) { return sum + ringArea(ring); }, 0);
+    // Every ring of every part, open: the exteriors and their holes.
+    var open = polys.map(function (poly) { return poly.map(openRing); });
+    var area = num(p.ring_area_m2) !== null ? p.ring_area_m2 : num(p.area_m2) !== null ? p.area_m2 : regionArea(open);
+    var shape = shapeOf(p, open);
     var label = polygonLabel(role, p, alt, res.ground);
     var c = colour(alt), style;
     var isGround = role === "ring" && alt !== null && alt === res.ground;
@@ -305,16 +321,21 @@ export function showResult(fc, job) {
       style = { color: zc, weight: 2, fillColor: zc, fillOpacity: p.reachable ? 0.3 : 0.12, className: "tube-zone" };
     }
     // Leaflet reads [[ring], [ring]] as several polygons but [ring, ring] as one with a hole.
-    var latlngs = polys.map(function (poly) { return poly.map(function (ring) { return toLatLngs(openRing(ring)); }); });
+    var latlngs = open.map(function (poly) { return poly.map(toLatLngs); });
     var layer = L.polygon(multi ? latlngs : latlngs[0], style);
-    layer.bindTooltip(polygonTooltip(role, p, label, area), { sticky: true });
+    layer.bindTooltip(polygonTooltip(role, p, label, area, shape), { sticky: true });
     add(res, layer, role === "zone" ? "zone" : role, role === "zone" ? null : alt);
     res.kinds.add(role);
     if (role === "ring") {
-      noteAltitude(alt, fmtArea(area) + " · MC " + fmtShare(p.mc_inside_share));
+      var odd = shape.parts !== 1 || shape.holes !== 0;
+      noteAltitude(alt, fmtArea(area) + (odd ? " (" + fmtShape(shape.parts, shape.holes) + ")" : "") +
+        " · MC " + fmtShare(p.mc_inside_share));
       legendRows.push({ colour: c, label: label, kind: "ring", alt: alt });
-      if (!multi && alt !== null) {
-        res.rings.push({ alt: alt, coords: exteriors[0], area: area, colour: c,
+      if (alt !== null) {
+        // `polys` (every part with its holes) is what a point is inside of; `coords`, the exterior,
+        // is what the paper's slider blends, and only a ring of one part without holes (`simple`) has one.
+        res.rings.push({ alt: alt, coords: open[0][0], polys: open, simple: open.length === 1 && open[0].length === 1,
+                         area: area, parts: shape.parts, holes: shape.holes, colour: c,
                          t_nominal: num(p.time_nominal_s), t_earliest: num(p.time_earliest_s), t_latest: num(p.time_latest_s) });
       }
     } else if (role === "hull") {
@@ -363,6 +384,17 @@ export function showResult(fc, job) {
   }).map(function (f) {
     var p = f.properties;
     return { alt: p.altitude_m, coords: openRing(f.geometry.coordinates[0]), t_nominal: num(p.time_nominal_s), grid: true };
+  });
+  // The faces method's level grid (kind "ring_level"): the region traced by the engine at each level,
+  // Polygon or MultiPolygon with holes. Slider data too, never drawn or listed: the slider shows the level.
+  res.levels = features.filter(function (f) {
+    var t = f.geometry.type;
+    return roleOf(f) === "ring_level" && (t === "Polygon" || t === "MultiPolygon") && num((f.properties || {}).altitude_m) !== null;
+  }).map(function (f) {
+    var p = f.properties, polys = f.geometry.type === "MultiPolygon" ? f.geometry.coordinates : [f.geometry.coordinates];
+    var open = polys.map(function (poly) { return poly.map(openRing); }), shape = shapeOf(p, open);
+    return { alt: p.altitude_m, polys: open, area: num(p.area_m2) !== null ? p.area_m2 : regionArea(open),
+             parts: shape.parts, holes: shape.holes, computed: p.computed === true };
   });
 
   // The clouds (thousands of points) are drawn after the first paint, so the rings show at once.

@@ -46,6 +46,12 @@ export function fmtArea(m2) {
   return m2 >= 1e5 ? (m2 / 1e6).toPrecision(3) + " km²" : fmtInt(m2) + " m²";
 }
 
+/** A region's shape in words: "1 part, no holes", "2 parts, 1 hole". */
+export function fmtShape(parts, holes) {
+  return fmtInt(parts) + (parts === 1 ? " part, " : " parts, ") +
+    (holes === 0 ? "no holes" : fmtInt(holes) + (holes === 1 ? " hole" : " holes"));
+}
+
 export function fmtShare(x) { return num(x) === null ? "n/a" : (100 * x).toFixed(1) + " %"; }
 
 /** A distance in metres or km, and in nautical miles (1 NM = 1,852 m exactly). */
