@@ -1,13 +1,19 @@
 /* The altitude slider: the ring at any altitude between the computed ones, redrawn on every step.
  *
- * Valid while every ring shares one angular grid (the engine's contract today); the tube helper may
- * later give the result a fine altitude grid of rings, which this blends the same way, only closer.
+ * Two paths, by what the result carries:
+ * - the faces method's level grid (kind "ring_level", docs/tube.md "The faces method"): the region
+ *   the engine traced at each of ~17 levels, Polygon or MultiPolygon with holes. A shape may split or
+ *   open and close holes between levels, so two levels cannot be blended vertex by vertex: the
+ *   slider shows the level nearest its value (its steps are the levels when they are evenly spaced)
+ *   with the engine's own area, parts and holes;
+ * - the paper's method (moead): every ring on one angular grid, blended vertex by vertex between the
+ *   two rings (or "ring_grid" rings) either side of the slider's altitude.
  */
 
 import { state } from "./state.js";
 import { PALETTES } from "./palette.js";
 import { ringAreaFlat, equivalentRadius } from "./geo.js";
-import { $, fmtAlt, fmtArea, fmtDistance, fmtT, num } from "./util.js";
+import { $, fmtAlt, fmtArea, fmtDistance, fmtInt, fmtShape, fmtT, num } from "./util.js";
 
 /** [lon, lat] pairs as one flat Float64Array [lon0, lat0, lon1, lat1, ...]. */
 function flatCoords(coords) {
@@ -37,15 +43,20 @@ function sliderRings(res) {
   var grid = (res.gridRings || []).slice();
   var byAlt = new Map();
   grid.forEach(function (r) { byAlt.set(r.alt, r); });
+  // Only a ring of one part without holes can be blended (its exterior is the whole of it).
+  var simple = res.rings.filter(function (r) { return r.simple !== false; });
   if (grid.length) {
-    res.rings.forEach(function (r) { if (r.coords.length === grid[0].coords.length) byAlt.set(r.alt, r); });
+    simple.forEach(function (r) { if (r.coords.length === grid[0].coords.length) byAlt.set(r.alt, r); });
   } else {
-    res.rings.forEach(function (r) { byAlt.set(r.alt, r); });
+    simple.forEach(function (r) { byAlt.set(r.alt, r); });
   }
   return Array.from(byAlt.values()).sort(function (a, b) { return a.alt - b.alt; });
 }
 
 export function setUpSlider(res) {
+  var levels = (res.levels || []).slice().sort(function (a, b) { return a.alt - b.alt; });
+  $("slider-toggle-label").textContent = levels.length >= 2 ? "ring at the slider's level" : "interpolated ring";
+  if (levels.length >= 2) return setUpLevelSlider(res, levels);
   var slider = $("altitude-slider"), info = $("slider-info"), toggle = $("toggle-slider");
   var rings = sliderRings(res);
   var sameGrid = rings.length >= 2 && rings.every(function (r) { return r.coords.length === rings[0].coords.length; });
@@ -127,6 +138,103 @@ export function setUpSlider(res) {
       between + "." + (tn !== null ? " Nominal crossing " + fmtT(tn) + "." : "");
     layer.setTooltipContent("<b>" + fmtAlt(alt) + "</b> (interpolated)<br>area " + fmtArea(area) +
       (tn !== null ? "<br>nominal crossing " + fmtT(tn) : ""));
+    state.timings.slider.push(performance.now() - t0);
+    if (state.timings.slider.length > 1000) state.timings.slider.shift();
+  }
+  slider.oninput = update;
+  update();
+}
+
+/**
+ * The level grid's spacing in words and, when the levels are evenly spaced, the spacing itself (the
+ * slider's step, so every position is a level): "500 m apart", or "437-500 m apart".
+ */
+function spacingOf(levels) {
+  var gaps = [];
+  for (var i = 1; i < levels.length; i++) gaps.push(levels[i].alt - levels[i - 1].alt);
+  var lo = Math.min.apply(null, gaps), hi = Math.max.apply(null, gaps);
+  var even = hi - lo <= 1e-6 * hi;
+  return { step: even ? hi : null, text: (even || fmtInt(lo) === fmtInt(hi) ? fmtInt(hi) : fmtInt(lo) + "–" + fmtInt(hi)) + " m apart" };
+}
+
+/** Index of the level nearest `alt` (levels ascending), by bisection; a tie goes to the lower one. */
+function nearestLevel(levels, alt) {
+  var lo = 0, hi = levels.length - 1;
+  while (hi - lo > 1) {
+    var mid = (lo + hi) >> 1;
+    if (levels[mid].alt <= alt) lo = mid; else hi = mid;
+  }
+  return Math.abs(levels[hi].alt - alt) < Math.abs(alt - levels[lo].alt) ? hi : lo;
+}
+
+/** The nominal crossing time at `alt`, linear between the drawn rings either side (they carry it; the levels do not). */
+function crossingAt(res, alt) {
+  var rings = res.rings.filter(function (r) { return num(r.t_nominal) !== null; })
+    .sort(function (a, b) { return a.alt - b.alt; });
+  if (!rings.length || alt < rings[0].alt || alt > rings[rings.length - 1].alt) return null;
+  for (var i = 0; i < rings.length; i++) {
+    if (rings[i].alt === alt) return rings[i].t_nominal;
+    if (rings[i].alt > alt) {
+      var a = rings[i - 1], b = rings[i], t = (alt - a.alt) / (b.alt - a.alt);
+      return a.t_nominal + t * (b.t_nominal - a.t_nominal);
+    }
+  }
+  return null;
+}
+
+/**
+ * The faces method's path: the slider shows the engine's region at the level nearest its value.
+ * A step costs a lookup and one setLatLngs on the one layer: every level's Leaflet LatLngs (as a
+ * MultiPolygon, [[exterior, hole, ...], ...], whatever the feature's type, so the layer's nesting
+ * never changes), its text and its crossing time are made once here.
+ */
+function setUpLevelSlider(res, levels) {
+  var slider = $("altitude-slider"), info = $("slider-info"), toggle = $("toggle-slider");
+  slider.disabled = false;
+  toggle.disabled = false;
+  $("altitude-value").textContent = "";
+  var low = levels[0].alt, high = levels[levels.length - 1].alt, spacing = spacingOf(levels);
+  slider.min = String(low);
+  slider.max = String(high);
+  // Evenly spaced levels: one slider position per level. Otherwise 200 positions, each showing the
+  // level nearest it (the info text then says which).
+  slider.step = String(spacing.step !== null ? spacing.step : (high - low) / 200);
+  var middle = levels[nearestLevel(levels, (low + high) / 2)].alt;
+  slider.value = String(spacing.step !== null ? middle : (low + high) / 2);
+  var grid = "the engine's level grid, " + fmtInt(levels.length) + " levels " + spacing.text;
+  var drawn = levels.map(function (lv) {
+    var tn = crossingAt(res, lv.alt);
+    var size = "Ring area " + fmtArea(lv.area) + ", radius ≈ " + fmtDistance(equivalentRadius(lv.area)) + " (equal area), " +
+      fmtShape(lv.parts, lv.holes);
+    return {
+      level: lv,
+      latlngs: lv.polys.map(function (poly) { return poly.map(function (ring) { return ring.map(function (q) { return L.latLng(q[1], q[0]); }); }); }),
+      size: size,
+      when: tn !== null ? " Nominal crossing " + fmtT(tn) + "." : "",
+      tooltip: "<b>" + fmtAlt(lv.alt) + "</b> (traced" + (lv.computed ? ", a job altitude" : "") + ")<br>area " + fmtArea(lv.area) +
+        "<br>" + fmtShape(lv.parts, lv.holes) + (tn !== null ? "<br>nominal crossing " + fmtT(tn) : ""),
+    };
+  });
+  var layer = L.polygon(drawn[0].latlngs, {
+    color: PALETTES.accents.slider, weight: 3, fill: false, dashArray: "8 5", className: "tube-slider-ring", noClip: true,
+  });
+  layer.bindTooltip("", { sticky: true });
+  res.slider = layer;
+  res.entries.push({ layer: layer, group: "slider", alt: null });
+  layer.addTo(state.map);
+  var shown = -1;
+
+  function update() {
+    var t0 = performance.now();
+    var alt = Number(slider.value), k = nearestLevel(levels, alt), d = drawn[k], lv = d.level;
+    if (k !== shown) {  // a position that picks the level already drawn redraws nothing but the text
+      layer.setLatLngs(d.latlngs);
+      layer.setTooltipContent(d.tooltip);
+      shown = k;
+    }
+    $("altitude-value").textContent = fmtAlt(lv.alt);
+    var where = lv.alt === alt ? "traced at " + fmtAlt(lv.alt) : "the level nearest " + fmtAlt(alt) + ", traced at " + fmtAlt(lv.alt);
+    info.textContent = d.size + ", " + where + (lv.computed ? " (a job altitude; " + grid + ")." : " (" + grid + ").") + d.when;
     state.timings.slider.push(performance.now() - t0);
     if (state.timings.slider.length > 1000) state.timings.slider.shift();
   }
