@@ -7,6 +7,7 @@ numbers are made up; only the shape of the data matters to the map.
 
 from __future__ import annotations
 
+import itertools
 import math
 import random
 from typing import Any
@@ -194,3 +195,116 @@ def with_future_features(tube: dict[str, Any], top_m: float = 11_000.0) -> dict[
         }
     )
     return {"type": "FeatureCollection", "features": features}
+
+
+def _circle_en(ce: float, cn: float, r: float, n: int, clockwise: bool = False) -> list[tuple[float, float]]:
+    """A closed circle of n vertices in metres east/north; counter-clockwise unless `clockwise`."""
+    sign = -1.0 if clockwise else 1.0
+    angles = [sign * 2 * math.pi * k / n for k in range(n)]
+    pts = [(ce + r * math.cos(a), cn + r * math.sin(a)) for a in angles]
+    return [*pts, pts[0]]
+
+
+def _area_en(ring: list[tuple[float, float]]) -> float:
+    """Shoelace area of a closed ring in metres (signed: positive counter-clockwise)."""
+    return 0.5 * sum(a[0] * b[1] - b[0] * a[1] for a, b in itertools.pairwise(ring))
+
+
+def faces_shape(alt: float, n: int = 64) -> tuple[list[list[list[tuple[float, float]]]], float]:
+    """The made-up faces region at `alt`: polygons of closed rings in metres, and its area (m²).
+
+    Its topology changes with altitude as a faces tube's may: one disc at 7 km and above, an
+    annulus (one hole) from 6.5 to 4 km, two parts the first with a hole from 3.5 to 2.5 km, two
+    plain parts from 2 km down. The centre drifts east 2.5 m per metre of descent, so the job
+    altitudes' rings (9, 5, 1 km) do not overlap on the map.
+    """
+    ce, grow = 2.5 * (9000.0 - alt), 1.0 + (9000.0 - alt) / 16_000.0
+    if alt >= 7000:
+        polys = [[_circle_en(ce, 0.0, 1500.0 * grow, n)]]
+    elif alt >= 4000:
+        polys = [[_circle_en(ce, 0.0, 3500.0 * grow, n), _circle_en(ce, 0.0, 1500.0 * grow, n, clockwise=True)]]
+    else:
+        r = 2000.0 * grow
+        first = [_circle_en(ce, 1.75 * r, r, n)]
+        if alt >= 2500:
+            first.append(_circle_en(ce, 1.75 * r, 0.4 * r, n, clockwise=True))
+        polys = [first, [_circle_en(ce, -1.75 * r, r, n)]]
+    area = sum(_area_en(ring) for poly in polys for ring in poly)
+    return polys, area
+
+
+def faces_tube(
+    altitudes_m: tuple[float, ...] = (9000.0, 5000.0, 1000.0), n_vertices: int = 64, level_step_m: float = 500.0
+) -> dict[str, Any]:
+    """A faces-method result (docs/tube.md "The faces method") in the engine's GeoJSON shape, made up.
+
+    A ``ring`` per job altitude (9 km: a disc, Polygon; 5 km: an annulus, Polygon with a hole;
+    1 km: two parts, MultiPolygon) with ``ring_area_m2``, ``n_parts``, ``n_holes`` and crossing
+    times, and ``ring_level`` features every `level_step_m` from the lowest to the highest job
+    altitude whose topology changes across the levels (see :func:`faces_shape`); a nominal track
+    and the landing. Areas are those of the polygons as sampled (shoelace in metres).
+    """
+
+    def geometry(polys: list[list[list[tuple[float, float]]]]) -> dict[str, Any]:
+        coords = [[[_lonlat(e, nn) for e, nn in ring] for ring in poly] for poly in polys]
+        if len(coords) == 1:
+            return {"type": "Polygon", "coordinates": coords[0]}
+        return {"type": "MultiPolygon", "coordinates": coords}
+
+    def shape_props(polys: list[list[list[tuple[float, float]]]]) -> dict[str, int]:
+        return {"n_parts": len(polys), "n_holes": sum(len(poly) - 1 for poly in polys)}
+
+    top = max(altitudes_m)
+    features: list[dict[str, Any]] = []
+    for alt in altitudes_m:
+        polys, area = faces_shape(alt, n_vertices)
+        t = (top + 500.0 - alt) / DESCENT_MPS
+        features.append(
+            {
+                "type": "Feature",
+                "geometry": geometry(polys),
+                "properties": {
+                    "kind": "ring",
+                    "altitude_m": alt,
+                    "ring_area_m2": area,
+                    "mc_inside_share": 1.0,
+                    "area_over_mc_hull": 1.5,
+                    "nominal_lonlat": _lonlat(2.5 * (9000.0 - alt), 0.0),
+                    "n_vertices": sum(len(ring) - 1 for poly in polys for ring in poly),
+                    **shape_props(polys),
+                    "time_earliest_s": round(0.9 * t, 1),
+                    "time_nominal_s": round(t, 1),
+                    "time_latest_s": round(1.1 * t, 1),
+                },
+            }
+        )
+    low = min(altitudes_m)
+    n_levels = round((top - low) / level_step_m) + 1
+    for k in range(n_levels):
+        alt = top - k * level_step_m
+        polys, area = faces_shape(alt, n_vertices)
+        features.append(
+            {
+                "type": "Feature",
+                "geometry": geometry(polys),
+                "properties": {
+                    "kind": "ring_level",
+                    "altitude_m": alt,
+                    "area_m2": round(area, 1),
+                    **shape_props(polys),
+                    "computed": alt in altitudes_m,
+                },
+            }
+        )
+    track = [_lonlat(2.5 * (9000.0 - alt), 0.0) for alt in range(int(top + 500), int(low) - 1, -250)]
+    features.append(
+        {"type": "Feature", "geometry": {"type": "LineString", "coordinates": track}, "properties": {"kind": "nominal"}}
+    )
+    features.append(
+        {
+            "type": "Feature",
+            "geometry": {"type": "Point", "coordinates": track[-1]},
+            "properties": {"kind": "landing", "altitude_m": low - 5.0},
+        }
+    )
+    return {"type": "FeatureCollection", "properties": {"kind": "tube", "method": "faces"}, "features": features}
