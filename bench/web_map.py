@@ -1,10 +1,21 @@
 """The map's two numbers in Debian's chromium: first ring on screen after the result is ready, and
 the time of one altitude-slider step. Prints one JSON object.
 
-    python bench/web_map.py                                   # 10 rings x 360 vertices, 2,000 MC points each
-    python bench/web_map.py --altitudes 40 --vertices 720 --points 5000 --steps 500 --runs 5
+    python bench/web_map.py                                   # faces: 10 rings, 19 levels, 2,000 MC points each
+    python bench/web_map.py --method moead                    # the paper's: 10 rings x 360 vertices, blended
+    python bench/web_map.py --method moead --altitudes 40 --vertices 720 --points 5000 --steps 500 --runs 5
+    python bench/web_map.py --geojson /tmp/faces_out/tube.geojson   # a real result (`tubes tube ce5 --out ...`)
     python bench/web_map.py --viewport 390x844                # a phone
     python bench/web_map.py --trace                           # also: the steps' CPU time and GCs
+
+Two slider paths, as the page has them (web/js/slider.js). `--method faces` (the tube's default
+method) makes a synthetic faces tube (tests/web/web_synthetic.py `faces_tube`): a ring per altitude
+1 km apart whose shape changes with altitude (a disc, an annulus, two parts one with a hole, two
+parts), each circle of `--vertices` vertices, and `ring_level` features 500 m apart; the slider then
+shows the engine's level, and a step walks to another level every time (a stride coprime with the
+number of levels), so every step redraws. `--method moead` is the paper's tube (`synthetic_tube`:
+every ring on one angular grid), the slider blending two rings each step, timed as before.
+`--geojson FILE` benches a stored result instead; its slider path is whichever the page picks.
 
 It starts the API (uvicorn of app.api.main:create_app, SQLite store in a temporary directory, no
 worker: the result is written through the real JobStore), opens the page on a job that is still
@@ -44,16 +55,37 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(REPO), str(REPO / "tests" / "web")]
 
 from web_support import CHROMIUM_ARGS, PageRecord, block_network  # noqa: E402
-from web_synthetic import synthetic_tube  # noqa: E402
+from web_synthetic import faces_tube, synthetic_tube  # noqa: E402
 
 from app.store import JobStore  # noqa: E402
 
+# The blend path (moead): 200 positions, walked in a scrambled order.
 STEPS_JS = """async (n) => {
   const s = document.getElementById('altitude-slider'), lo = Number(s.min), hi = Number(s.max);
   const path = document.querySelector('path.tube-slider-ring'), out = [];
   for (let i = 0; i < n; i++) {
     const t0 = performance.now();
     s.value = String(lo + (hi - lo) * ((i * 37) % n) / n);
+    s.dispatchEvent(new Event('input'));
+    path.getBoundingClientRect();
+    out.push(performance.now() - t0);
+    if (i % 20 === 0) await new Promise(r => requestAnimationFrame(r));
+  }
+  return out;
+}"""
+
+
+# The level path (faces): the slider's positions are the levels; each step goes to another level.
+LEVEL_STEPS_JS = """async (n) => {
+  const s = document.getElementById('altitude-slider'), lo = Number(s.min), step = Number(s.step);
+  const k = Math.round((Number(s.max) - lo) / step) + 1, out = [];
+  const path = document.querySelector('path.tube-slider-ring');
+  const gcd = (a, b) => b ? gcd(b, a % b) : a;
+  let stride = Math.max(1, Math.floor(k / 2.6));
+  while (gcd(stride, k) !== 1) stride++;
+  for (let i = 0; i < n; i++) {
+    const t0 = performance.now();
+    s.value = String(lo + step * ((i * stride) % k));
     s.dispatchEvent(new Event('input'));
     path.getBoundingClientRect();
     out.push(performance.now() - t0);
@@ -85,10 +117,10 @@ def summary(values: list[float]) -> dict[str, Any]:
     }
 
 
-def traced_steps(browser: Any, pg: Any, steps: int, path: Path) -> dict[str, Any]:
+def traced_steps(browser: Any, pg: Any, steps: int, path: Path, steps_js: str) -> dict[str, Any]:
     """The steps again under a chromium trace: each step's CPU time on the main thread, and the GCs."""
     browser.start_tracing(page=pg, path=str(path), categories=["devtools.timeline", "v8"])
-    pg.evaluate(STEPS_JS, steps)
+    pg.evaluate(steps_js, steps)
     browser.stop_tracing()
     events = json.loads(path.read_text())["traceEvents"]
     main = {
@@ -129,8 +161,10 @@ def traced_steps(browser: Any, pg: Any, steps: int, path: Path) -> dict[str, Any
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--method", choices=("faces", "moead"), default="faces", help="which tube's shape (default faces)")
+    ap.add_argument("--geojson", type=Path, help="bench this stored result (a tube.geojson) instead of a synthetic one")
     ap.add_argument("--altitudes", type=int, default=10, help="rings in the tube")
-    ap.add_argument("--vertices", type=int, default=360, help="vertices per ring")
+    ap.add_argument("--vertices", type=int, default=360, help="vertices per ring (faces: per boundary circle)")
     ap.add_argument("--points", type=int, default=2000, help="Monte Carlo points per altitude")
     ap.add_argument("--steps", type=int, default=200, help="slider steps to time")
     ap.add_argument("--runs", type=int, default=3, help="first-ring measurements")
@@ -143,11 +177,16 @@ def main() -> None:
 
     width, height = (int(v) for v in args.viewport.split("x"))
     top = 1000.0 * (args.altitudes + 1)
-    tube = synthetic_tube(
-        altitudes_m=tuple(top - 1000.0 * (i + 1) for i in range(args.altitudes)),
-        n_vertices=args.vertices,
-        n_mc=args.points,
-    )
+    altitudes = tuple(top - 1000.0 * (i + 1) for i in range(args.altitudes))
+    if args.geojson:
+        tube = json.loads(args.geojson.read_text())
+    elif args.method == "faces":
+        tube = faces_tube(altitudes_m=altitudes, n_vertices=args.vertices, n_mc=args.points)
+    else:
+        tube = synthetic_tube(altitudes_m=altitudes, n_vertices=args.vertices, n_mc=args.points)
+    kinds = [(f.get("properties") or {}).get("kind") for f in tube["features"]]
+    levels = kinds.count("ring_level")
+    steps_js = LEVEL_STEPS_JS if levels >= 2 else STEPS_JS
     with tempfile.TemporaryDirectory() as tmp:
         store_url = f"sqlite:///{tmp}/tubes.sqlite"
         port = free_port()
@@ -218,10 +257,12 @@ def main() -> None:
                         }
                     )
                 pg.wait_for_selector("body[data-cloud='1']", timeout=30_000)
-                steps = pg.evaluate(STEPS_JS, args.steps) if args.altitudes >= 2 else []
+                slider_on = pg.evaluate("!document.getElementById('altitude-slider').disabled")
+                steps = pg.evaluate(steps_js, args.steps) if slider_on else []
+                info = pg.inner_text("#slider-info")
                 traced = None
                 if args.trace and steps:
-                    traced = traced_steps(browser, pg, args.steps, Path(tmp) / "trace.json")
+                    traced = traced_steps(browser, pg, args.steps, Path(tmp) / "trace.json", steps_js)
                 browser.close()
             store.dispose()
         finally:
@@ -237,12 +278,16 @@ def main() -> None:
             {
                 "benchmark": "web_map",
                 "viewport": args.viewport,
-                "altitudes": args.altitudes,
-                "vertices": args.vertices,
-                "points_per_altitude": args.points,
+                "method": "geojson " + str(args.geojson) if args.geojson else args.method,
+                "rings": kinds.count("ring"),
+                "ring_levels": levels,
+                "slider_path": "levels" if levels >= 2 else "blend",
+                "vertices": args.vertices if not args.geojson else None,
+                "points_per_altitude": args.points if not args.geojson else None,
                 "result_bytes": len(json.dumps(tube)),
                 "first_ring_s": {"median": statistics.median(first), "max": max(first), "runs": firsts},
                 "slider_step_ms": summary(steps) if steps else None,
+                "slider_info_last": info,
                 **({"slider_step_traced": traced} if traced else {}),
             },
             indent=1,

@@ -234,16 +234,22 @@ def faces_shape(alt: float, n: int = 64) -> tuple[list[list[list[tuple[float, fl
 
 
 def faces_tube(
-    altitudes_m: tuple[float, ...] = (9000.0, 5000.0, 1000.0), n_vertices: int = 64, level_step_m: float = 500.0
+    altitudes_m: tuple[float, ...] = (9000.0, 5000.0, 1000.0),
+    n_vertices: int = 64,
+    level_step_m: float = 500.0,
+    n_mc: int = 0,
+    seed: int = 0,
 ) -> dict[str, Any]:
     """A faces-method result (docs/tube.md "The faces method") in the engine's GeoJSON shape, made up.
 
     A ``ring`` per job altitude (9 km: a disc, Polygon; 5 km: an annulus, Polygon with a hole;
     1 km: two parts, MultiPolygon) with ``ring_area_m2``, ``n_parts``, ``n_holes`` and crossing
     times, and ``ring_level`` features every `level_step_m` from the lowest to the highest job
-    altitude whose topology changes across the levels (see :func:`faces_shape`); a nominal track
-    and the landing. Areas are those of the polygons as sampled (shoelace in metres).
+    altitude whose topology changes across the levels (see :func:`faces_shape`); `n_mc` Monte Carlo
+    points per job altitude (in each ring's first exterior's disc); a nominal track and the landing.
+    Areas are those of the polygons as sampled (shoelace in metres).
     """
+    rng = random.Random(seed)
 
     def geometry(polys: list[list[list[tuple[float, float]]]]) -> dict[str, Any]:
         coords = [[[_lonlat(e, nn) for e, nn in ring] for ring in poly] for poly in polys]
@@ -278,6 +284,22 @@ def faces_tube(
                 },
             }
         )
+        if n_mc:
+            ring = polys[0][0]
+            ce = sum(q[0] for q in ring[:-1]) / (len(ring) - 1)
+            cn = sum(q[1] for q in ring[:-1]) / (len(ring) - 1)
+            r = math.hypot(ring[0][0] - ce, ring[0][1] - cn)
+            cloud = []
+            for _ in range(n_mc):
+                th, rr = rng.uniform(0, 2 * math.pi), math.sqrt(rng.random()) * 0.93 * r
+                cloud.append(_lonlat(ce + rr * math.cos(th), cn + rr * math.sin(th)))
+            features.append(
+                {
+                    "type": "Feature",
+                    "geometry": {"type": "MultiPoint", "coordinates": cloud},
+                    "properties": {"kind": "montecarlo", "altitude_m": alt},
+                }
+            )
     low = min(altitudes_m)
     n_levels = round((top - low) / level_step_m) + 1
     for k in range(n_levels):
