@@ -242,3 +242,42 @@ def test_level_slider_step_stays_cheap(
     # The target (16 ms) is bench/web_map.py's; this only says a step is not redrawing everything.
     assert median < 50.0, times
     assert record.errors == []
+
+
+def test_slider_on_uneven_levels_shows_the_nearest_and_says_so(
+    page: tuple[Any, PageRecord], live_server: LiveServer
+) -> None:
+    """Levels not evenly spaced (a level missing, as when the region is empty there, or job altitudes
+    off the engine's linspace): 200 positions, each showing the level nearest it, the text saying so."""
+    from app.store import JobStore
+
+    tube = faces_tube()
+    tube["features"] = [
+        f
+        for f in tube["features"]
+        if not (f["properties"]["kind"] == "ring_level" and f["properties"]["altitude_m"] == 6500.0)
+    ]
+    store = JobStore(live_server.store_url)
+    job_id = str(uuid.uuid4())
+    store.create_job(job_id, "tube", {"name": "ce5"})
+    store.claim(job_id, "web-tests", stale_after_s=3600, max_attempts=3)
+    assert store.succeed(job_id, tube)
+    store.dispose()
+    pg, record = page
+    open_faces(pg, live_server, job_id)
+    assert pg.evaluate("document.getElementById('altitude-slider').step") == "40"
+    info, value = pg.evaluate(
+        """() => { const s = document.getElementById('altitude-slider'); s.value = '6600';
+             s.dispatchEvent(new Event('input'));
+             return [document.getElementById('slider-info').textContent,
+                     document.getElementById('altitude-value').textContent]; }"""
+    )
+    level = next(
+        f["properties"]
+        for f in tube["features"]
+        if f["properties"]["kind"] == "ring_level" and f["properties"]["altitude_m"] == 7000.0
+    )
+    assert value == "7,000 m"
+    assert "the level nearest 6,600 m, traced at 7,000 m" in info, info
+    assert "16 levels 500–1,000 m apart" in info and f"Ring area {fmt_area(level['area_m2'])}" in info, info
+    assert record.errors == []
