@@ -233,7 +233,9 @@ function setUpLevelSlider(res, levels) {
       shown = k;
     }
     $("altitude-value").textContent = fmtAlt(lv.alt);
-    var where = lv.alt === alt ? "traced at " + fmtAlt(lv.alt) : "the level nearest " + fmtAlt(alt) + ", traced at " + fmtAlt(lv.alt);
+    // On a level (to within rounding: a step of 437.5 m, say): its altitude; else which level it shows.
+    var onLevel = Math.abs(lv.alt - alt) < 0.5;
+    var where = onLevel ? "traced at " + fmtAlt(lv.alt) : "the level nearest " + fmtAlt(alt) + ", traced at " + fmtAlt(lv.alt);
     info.textContent = d.size + ", " + where + (lv.computed ? " (a job altitude; " + grid + ")." : " (" + grid + ").") + d.when;
     state.timings.slider.push(performance.now() - t0);
     if (state.timings.slider.length > 1000) state.timings.slider.shift();
