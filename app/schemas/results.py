@@ -244,7 +244,20 @@ class RingProperties(TimeWindowProperties):
     nominal_east_m: float
     nominal_north_m: float
     nominal_lonlat: Position
-    n_vertices: int = Field(description="Vertices on the rings' common angular grid.")
+    n_vertices: int = Field(
+        description="moead: vertices on the rings' common angular grid; faces: vertices of every exterior and hole."
+    )
+    n_parts: int | None = Field(default=None, description="faces: polygons of the region (a MultiPolygon when > 1).")
+    n_holes: int | None = Field(default=None, description="faces: holes of the region (unreachable pockets).")
+
+
+class RingLevelProperties(_Open):
+    kind: Literal["ring_level"]
+    altitude_m: float
+    area_m2: float
+    n_parts: int
+    n_holes: int
+    computed: bool = Field(description="True at a job altitude; else traced from the mesh moved linearly in altitude.")
 
 
 class TubeNominalProperties(_Open):
@@ -264,9 +277,19 @@ class TubeLandingProperties(TimeWindowProperties):
 
 
 class RingFeature(_Open):
+    """A ring: a Polygon (moead: 360 vertices star-shaped about O^H) or a MultiPolygon with holes (faces)."""
+
     type: Literal["Feature"]
-    geometry: PolygonGeometry
+    geometry: PolygonGeometry | MultiPolygonGeometry
     properties: RingProperties
+
+
+class RingLevelFeature(_Open):
+    """faces: the region on the slider's fine altitude grid (docs/tube.md)."""
+
+    type: Literal["Feature"]
+    geometry: PolygonGeometry | MultiPolygonGeometry
+    properties: RingLevelProperties
 
 
 class TubeTrackFeature(_Open):
@@ -289,12 +312,19 @@ class TubeLandingFeature(_Open):
 
 class TubeResult(_Open):
     """A tube job: one ring per altitude (the ground ring is the landing footprint) with its
-    crossing-time window, the nominal track, the Monte Carlo check's points and highest-density
-    regions per altitude, the nominal landing, and one feature per hazard zone of ``job.zones``."""
+    crossing-time window, the faces method's ring levels for the slider, the nominal track, the Monte
+    Carlo check's points and highest-density regions per altitude, the nominal landing, and one
+    feature per hazard zone of ``job.zones``."""
 
     type: Literal["FeatureCollection"]
     features: list[
-        RingFeature | TubeTrackFeature | TubeCloudFeature | TubeLandingFeature | ProbabilityFeature | ZoneFeature
+        RingFeature
+        | RingLevelFeature
+        | TubeTrackFeature
+        | TubeCloudFeature
+        | TubeLandingFeature
+        | ProbabilityFeature
+        | ZoneFeature
     ]
 
 

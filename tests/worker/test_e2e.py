@@ -171,6 +171,40 @@ def test_tube_fans_out_over_the_workers(make_stack: Any, redis_url: str, ce5: di
     assert len({w for w in workers.values()}) == 2, f"the chord did not spread over the workers: {workers}"
 
 
+def test_the_default_faces_tube_end_to_end(make_stack: Any, redis_url: str, ce5: dict[str, Any]) -> None:
+    """A tube job with no method: the faces method in one worker process, through Redis and Celery.
+
+    Its result is one Polygon or MultiPolygon ring per altitude plus the slider's levels, within its
+    budget; metrics.json says the method, that refinement converged and what the interior check saw.
+    """
+    from app.schemas.results import RESULT_MODELS
+
+    stack: Stack = make_stack(None, redis_url)
+    stack.start_worker(concurrency=1)
+    stack.start_api()
+    with stack.client() as client:
+        spec = spec_with(ce5, altitudes_m=[5000, 1000], n=100, seed=2, budget=4000, tolerance_m=5.0)
+        job_id = submit(client, "tube", spec)
+        done = wait_job(client, job_id, timeout_s=180)
+        assert done.job["status"] == "succeeded", (done.job, stack.logs())
+        assert_monotone(done.progress)
+        fc = client.get(f"/api/v1/jobs/{job_id}/result").json()
+        check_feature_collection(fc, *origin(ce5))
+        RESULT_MODELS["tube"].model_validate(fc)
+        assert fc["properties"]["method"] == "faces"
+        rings = [f for f in fc["features"] if f["properties"].get("kind") == "ring"]
+        assert sorted(f["properties"]["altitude_m"] for f in rings) == [1000, 5000]
+        assert all(f["geometry"]["type"] in ("Polygon", "MultiPolygon") for f in rings)
+        levels = [f for f in fc["features"] if f["properties"].get("kind") == "ring_level"]
+        assert len(levels) >= 2 and {1000.0, 5000.0} <= {f["properties"]["altitude_m"] for f in levels}
+        metrics = client.get(f"/api/v1/jobs/{job_id}/metrics").json()["metrics"]
+        assert metrics["method"] == "faces" and metrics["converged"] is True
+        assert metrics["simulations"] == done.job["simulations_used"] <= 4000
+        assert all(c["outside_over_1m"] == 0 for c in metrics["interior_check"])
+        # The day's context reaches the metrics through the worker's paced model too.
+        assert "provenance" in metrics and "provenance" in fc["properties"]
+
+
 def _children(pid: int) -> list[int]:
     out = []
     for entry in Path("/proc").iterdir():
