@@ -27,8 +27,8 @@ from numpy.typing import NDArray
 
 IntArray = NDArray[np.int64]
 
-#: Lattice units per half side of the box: cells can be split ``log2(LATTICE)`` times below the
-#: base cell (a tenth of a millimetre of a 300 m offset half width: never the limit in practice).
+#: Lattice units per half side of the box: pieces can be halved down to 1/4096 of a half width
+#: (0.04 degree of CE-5's 15-degree wind-direction half width: far below any tolerance it refines to).
 LATTICE = 1 << 12
 
 
