@@ -171,3 +171,23 @@ def test_a_parameter_that_only_shifts_is_swept_not_meshed() -> None:
     figures = accuracy_figures(region.geometry, np.asarray(reference.exterior.coords), reference)
     assert figures["max_outside_m"] < 2.0 and figures["missed_share"] < 0.002, figures
     assert figures["unreachable_share"] < 0.01, figures
+
+
+def test_failed_runs_are_left_out_of_the_region_and_counted() -> None:
+    """Runs that fail (here: every point beyond 150 m of the centre, at the box's corners) are not
+    landing points: their triangles are left out, the region stays inside the exact image, and the
+    failures are counted in metrics.json."""
+    model = LinearMap(
+        ((1.0, 0.0, 0.5), (0.0, 1.0, 0.5)),
+        tuple(MapParameter(name, "u", 100.0) for name in "abc"),
+        fail_radius_m=150.0,
+    )
+    result = _tube(model, altitudes_m=[1000], budget=3000, tolerance_m=1.0)
+    assert result.n_failed > 0
+    region = result.tube.ring_at(1000.0)
+    exact = shapely.Polygon(model.zonotope_m(1000.0))
+    assert region.area_m2 > 0
+    assert exact.buffer(1e-6).contains(region.geometry)  # never more than the map can reach
+    s = model.scale(1000.0)
+    reachable = shapely.Point(*(np.array(model.drift_m) * s)).buffer(150.0 * s, 256).intersection(exact)
+    assert region.area_m2 <= reachable.area * 1.001  # and nothing from beyond the failures
