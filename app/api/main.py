@@ -9,7 +9,8 @@ from __future__ import annotations
 import gc
 import importlib
 import logging
-from collections.abc import AsyncIterator
+import time
+from collections.abc import AsyncIterator, Awaitable, Callable, MutableMapping
 from contextlib import asynccontextmanager
 from typing import Any
 
@@ -21,7 +22,7 @@ from app.api import errors, openapi
 from app.api.events import JobWatcher
 from app.api.keys import KeyRing
 from app.api.routes import cases, events, health, jobs, ogc, tracks, winds
-from app.api.status_cache import StatusCache, StatusCacheMiddleware
+from app.api.status_cache import StatusCache, StatusCacheMiddleware, StatusHits, send_body
 from app.config import Settings, ensure_api_keys, get_settings
 from app.jobs import JobService, Sweeper, make_celery
 from app.store import JobStore
@@ -37,6 +38,47 @@ Submit a job (`simulate`, `montecarlo`, `sensitivity`, `tube`) with the case fro
 `GET /api/v1/jobs/{id}/result` (GeoJSON, `?format=kml` or `?format=csv`).
 Writes need `Authorization: Bearer <API key>`.
 """
+
+
+class TubesAPI(FastAPI):
+    """FastAPI with the status poll's cache hits answered before its middleware stack.
+
+    A hit (app.api.status_cache) needs nothing the stack does: FastAPI's telemetry check and
+    Starlette's error and body-limit layers, each a coroutine and a ``send`` wrapper per request,
+    cost as much as the hit itself (measured: 19.6 us per cached poll through the stack, 3 us
+    here). So ``__call__`` serves the hits that no layer would change and hands everything else
+    to the stack, where :class:`StatusCacheMiddleware` still serves the rest of the hits: requests
+    with an ``Origin`` header when CORS is on (CORS must add its headers), an app mounted under a
+    ``root_path``, and every request while OpenTelemetry is configured (FastAPI then records each
+    one; checked once a second, not per request).
+    """
+
+    status_hits: StatusHits | None = None
+    cors: bool = False
+    _telemetry_checked_at = -float("inf")
+    _telemetry_on = False
+
+    async def __call__(
+        self,
+        scope: MutableMapping[str, Any],
+        receive: Callable[[], Awaitable[MutableMapping[str, Any]]],
+        send: Callable[[MutableMapping[str, Any]], Awaitable[None]],
+    ) -> None:
+        hits = self.status_hits
+        if hits is not None and scope["type"] == "http" and not self.root_path and not scope.get("root_path"):
+            body = hits.hit(scope, decline_cross_origin=self.cors)
+            if body is not None and not self._telemetry_enabled():
+                await send_body(send, body)
+                return
+        await super().__call__(scope, receive, send)
+
+    def _telemetry_enabled(self) -> bool:
+        now = time.monotonic()
+        if now - self._telemetry_checked_at >= 1.0:
+            native = getattr(self, "_native_telemetry", None)
+            self._telemetry_on = bool(native is not None and native.enabled())
+            self._telemetry_checked_at = now
+        return self._telemetry_on
 
 
 def _warm_engine() -> None:
@@ -88,7 +130,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             sweeper.stop()
             store.dispose()
 
-    app = FastAPI(
+    app = TubesAPI(
         title="Reachable tubes",
         version="0.1.0",
         description=DESCRIPTION,
@@ -113,14 +155,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     refresh_s = min(settings.events_interval_s, 0.8 * settings.status_cache_ttl_s or settings.events_interval_s)
     state.watcher = JobWatcher(store, state.status_cache, refresh_s)
 
-    # Added before CORS, so that CORS wraps it and cached answers carry the CORS headers too.
-    app.add_middleware(
-        StatusCacheMiddleware,
-        cache=state.status_cache,
+    hits = StatusHits(
+        state.status_cache,
         prefix=f"{API_PREFIX}/jobs/",
         read_requires_key=settings.read_requires_key,
         keyring=state.keyring,
     )
+    app.status_hits = hits if settings.status_cache_ttl_s > 0 else None  # TubesAPI's fast path
+    app.cors = bool(settings.cors_origins)
+    # Added before CORS, so that CORS wraps it and cached answers carry the CORS headers too.
+    app.add_middleware(StatusCacheMiddleware, hits=hits)
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware,

@@ -139,40 +139,23 @@ class StatusCache:
         return len(self._entries)
 
 
-class StatusCacheMiddleware:
-    """Answers ``GET {prefix}{id}`` from a :class:`StatusCache` hit; anything else goes to ``app``.
+class StatusHits:
+    """Which requests a :class:`StatusCache` hit answers: ``GET {prefix}{id}``, no query, and a key
+    (required with ``read_requires_key``) that the ``keyring`` accepts and whose team sees the job.
 
-    A request carrying a key (required with ``read_requires_key``) is served a hit only when the
-    ``keyring`` accepts the key and its team sees the job; the app answers every other request,
-    so a 401 or another team's 404 keeps one format.
+    Everything else is for the app, so a 401, a 404 or another team's job keeps one format.
     """
 
-    def __init__(
-        self,
-        app: ASGIApp,
-        *,
-        cache: StatusCache,
-        prefix: str,
-        read_requires_key: bool,
-        keyring: KeyRing,
-    ) -> None:
-        self.app = app
+    def __init__(self, cache: StatusCache, *, prefix: str, read_requires_key: bool, keyring: KeyRing) -> None:
         self.cache = cache
         self.prefix = prefix
         self.read_requires_key = read_requires_key
         self.keyring = keyring
 
-    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        body = self._hit(scope) if scope["type"] == "http" and self.cache.enabled else None
-        if body is None:
-            await self.app(scope, receive, send)
-            return
-        headers = [*JSON_HEADERS, (b"content-length", str(len(body)).encode())]
-        await send({"type": "http.response.start", "status": 200, "headers": headers})
-        await send({"type": "http.response.body", "body": body})
-
-    def _hit(self, scope: Scope) -> bytes | None:
-        if scope["method"] != "GET" or scope.get("query_string"):
+    def hit(self, scope: Scope, *, decline_cross_origin: bool = False) -> bytes | None:
+        """The cached body to answer ``scope`` with, or None. ``decline_cross_origin``: None for a
+        request with an ``Origin`` header (the caller is outside CORS, which must answer those)."""
+        if scope["type"] != "http" or not self.cache.enabled or scope["method"] != "GET" or scope.get("query_string"):
             return None
         path: str = scope["path"]
         if not path.startswith(self.prefix):
@@ -180,7 +163,12 @@ class StatusCacheMiddleware:
         job_id = path[len(self.prefix) :]
         if not job_id or "/" in job_id:
             return None
-        header = next((value for name, value in scope["headers"] if name == b"authorization"), None)
+        header = None
+        for name, value in scope["headers"]:
+            if name == b"authorization":
+                header = value
+            elif name == b"origin" and decline_cross_origin:
+                return None
         if header is None:
             return None if self.read_requires_key else self.cache.get(job_id)
         scheme, _, token = header.decode("latin-1").partition(" ")
@@ -190,3 +178,30 @@ class StatusCacheMiddleware:
         if principal is None:
             return None
         return self.cache.get(job_id, principal.team, any_team=principal.admin)
+
+
+async def send_body(send: Send, body: bytes) -> None:
+    """A cached answer: 200, JSON, the stored bytes (what the route sent when it stored them)."""
+    headers = [*JSON_HEADERS, (b"content-length", str(len(body)).encode())]
+    await send({"type": "http.response.start", "status": 200, "headers": headers})
+    await send({"type": "http.response.body", "body": body})
+
+
+class StatusCacheMiddleware:
+    """Answers a :class:`StatusHits` hit from memory; anything else goes to ``app``.
+
+    In the middleware stack (inside CORS, so cached answers carry the CORS headers); the app's
+    ``__call__`` (app.api.main.TubesAPI) answers the same hits before the stack when no CORS
+    header is needed.
+    """
+
+    def __init__(self, app: ASGIApp, *, hits: StatusHits) -> None:
+        self.app = app
+        self.hits = hits
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        body = self.hits.hit(scope)
+        if body is None:
+            await self.app(scope, receive, send)
+            return
+        await send_body(send, body)
