@@ -31,6 +31,16 @@ WORKER_NICENESS = 10
 _STATUS_POLL_PATH = re.compile(r"/api/v1/jobs/[^/?]+")
 
 
+def _is_status_poll(args: object) -> bool:
+    """Whether uvicorn's access record arguments are a successful status poll (``GET /api/v1/jobs/{id}``, 2xx)."""
+    # uvicorn's access record: (client address, method, path with query, HTTP version, status)
+    if isinstance(args, tuple) and len(args) == 5:
+        method, path, status = args[1], args[2], args[4]
+        if method == "GET" and isinstance(status, int) and 200 <= status < 300:
+            return isinstance(path, str) and _STATUS_POLL_PATH.fullmatch(path) is not None
+    return False
+
+
 class QuietStatusPolls(logging.Filter):
     """Leaves successful status polls (``GET /api/v1/jobs/{id}``, 2xx) out of the access log.
 
@@ -40,13 +50,7 @@ class QuietStatusPolls(logging.Filter):
     """
 
     def filter(self, record: logging.LogRecord) -> bool:
-        args = record.args
-        # uvicorn's access record: (client address, method, path with query, HTTP version, status)
-        if isinstance(args, tuple) and len(args) == 5:
-            method, path, status = args[1], args[2], args[4]
-            if method == "GET" and isinstance(status, int) and 200 <= status < 300:
-                return not (isinstance(path, str) and _STATUS_POLL_PATH.fullmatch(path))
-        return True
+        return not _is_status_poll(record.args)
 
 
 def uvicorn_log_config(log_status_polls: bool) -> dict[str, Any]:
@@ -58,6 +62,26 @@ def uvicorn_log_config(log_status_polls: bool) -> dict[str, Any]:
         config.setdefault("filters", {})["quiet_status_polls"] = {"()": QuietStatusPolls}
         config["loggers"]["uvicorn.access"]["filters"] = ["quiet_status_polls"]
     return config
+
+
+def skip_status_poll_records(logger: logging.Logger) -> None:
+    """Drop successful status polls at ``logger.info``, before a record is made for the filter to drop.
+
+    uvicorn calls ``access_logger.info(...)`` for every response; making the LogRecord (the
+    caller's frame lookup, the record itself) only for :class:`QuietStatusPolls` to throw it away
+    was about 12 % of the API process's time under 100 polling clients (py-spy). The filter stays
+    for records that come another way; what is written is the same.
+    """
+    if getattr(logger, "_tubes_quiet_polls", False):
+        return
+    info = logger.info
+
+    def quiet_info(msg: object, *args: object, **kwargs: Any) -> None:
+        if not _is_status_poll(args):
+            info(msg, *args, **kwargs)
+
+    logger.info = quiet_info  # type: ignore[method-assign]
+    logger._tubes_quiet_polls = True  # type: ignore[attr-defined]
 
 
 def worker_command(settings: Settings) -> list[str]:
@@ -172,6 +196,8 @@ def run(host: str, port: int) -> None:
         worker.start()
         print(f"tubes: embedded worker started (store and broker in {settings.data_dir.resolve()})", flush=True)
     print(f"tubes: API on http://{host}:{port}/api/v1  (docs: http://{host}:{port}/docs)", flush=True)
+    if not settings.log_status_polls:
+        skip_status_poll_records(logging.getLogger("uvicorn.access"))
     try:
         uvicorn.run(
             create_app(settings),

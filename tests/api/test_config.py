@@ -90,3 +90,42 @@ def test_the_access_log_leaves_out_successful_status_polls_unless_asked() -> Non
         assert all(logger.filter(r) for r, _ in cases)
     finally:
         logger.filters.clear()
+
+
+def test_status_poll_access_records_are_dropped_before_they_are_made() -> None:
+    import logging
+
+    from app.server import skip_status_poll_records
+
+    logger = logging.getLogger("tests.access.quiet")
+    seen: list[str] = []
+
+    class Keep(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            seen.append(record.getMessage())
+
+    logger.addHandler(Keep())
+    logger.setLevel(logging.INFO)
+    logger.propagate = False
+    made = 0
+    real_make = logger.makeRecord
+
+    def counting_make(*args: object, **kwargs: object) -> logging.LogRecord:
+        nonlocal made
+        made += 1
+        return real_make(*args, **kwargs)  # type: ignore[arg-type]
+
+    logger.makeRecord = counting_make  # type: ignore[method-assign]
+    skip_status_poll_records(logger)
+    skip_status_poll_records(logger)  # idempotent: one wrapper
+    fmt = '%s - "%s %s HTTP/%s" %d'
+    logger.info(fmt, "127.0.0.1:5000", "GET", "/api/v1/jobs/abc", "1.1", 200)
+    logger.info(fmt, "127.0.0.1:5000", "GET", "/api/v1/jobs/abc", "1.1", 404)
+    logger.info(fmt, "127.0.0.1:5000", "POST", "/api/v1/jobs", "1.1", 202)
+    logger.info("plain %s", "line")
+    assert seen == [
+        '127.0.0.1:5000 - "GET /api/v1/jobs/abc HTTP/1.1" 404',
+        '127.0.0.1:5000 - "POST /api/v1/jobs HTTP/1.1" 202',
+        "plain line",
+    ]
+    assert made == 3  # no record for the successful poll
