@@ -30,6 +30,8 @@ from app.store import JobStore
 log = logging.getLogger(__name__)
 
 API_PREFIX = "/api/v1"
+# Young collections between middle-generation ones (CPython's default is 10, about 0.25 s of polls).
+GC_MIDDLE_THRESHOLD = 100
 DESCRIPTION = """\
 Reachable tubes of a parachute-descending reentry capsule (Chang'e-5 by default).
 
@@ -120,6 +122,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         # every later full collection from walking it (those pauses were the p99 of status polls).
         gc.collect()
         gc.freeze()
+        # With CPython's default thresholds, what the status cache and the watcher hold for a
+        # fraction of a second (answers, records) outlived two young collections, reached the old
+        # generation and filled it to a full collection every 3 s under 100 polling clients, each a
+        # pause of 20 to 60 ms: the per-job p99. Kept ten times longer in the middle generation,
+        # they die there (measured: 0 to 1 full collections in 15 s instead of 5; a young threshold
+        # of 50,000 instead made one young collection of 40 ms).
+        young, _, oldest = gc.get_threshold()
+        gc.set_threshold(young, GC_MIDDLE_THRESHOLD, oldest)
         sweeper.start()
         if settings.status_cache_ttl_s > 0:
             state.watcher.start()  # keeps polled jobs' cached status fresh (and feeds the event streams)
