@@ -128,7 +128,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         # pause of 20 to 60 ms: the per-job p99. Kept ten times longer in the middle generation,
         # they die there (measured: 0 to 1 full collections in 15 s instead of 5; a young threshold
         # of 50,000 instead made one young collection of 40 ms).
-        young, _, oldest = gc.get_threshold()
+        young, _middle, oldest = gc.get_threshold()
         gc.set_threshold(young, GC_MIDDLE_THRESHOLD, oldest)
         sweeper.start()
         if settings.status_cache_ttl_s > 0:
