@@ -175,3 +175,49 @@ def test_a_polled_active_job_is_refreshed_for_the_next_poll_by_one_batched_read(
     assert client.app.state.status_cache.hits == hits + 3  # type: ignore[attr-defined]  # none went to the route
     rounds = watcher.reads - reads
     assert 2 <= rounds <= 10, rounds  # one query per round for all three jobs, not one per job and poll
+
+
+def test_cached_polls_skip_the_middleware_stack_unless_a_layer_has_work(make_client: Any, ce5: dict[str, Any]) -> None:
+    # TubesAPI.__call__ answers a hit before FastAPI's stack; a request that needs CORS headers
+    # goes through the stack, where StatusCacheMiddleware answers it inside CORS.
+    origin = "https://ops.example"
+    client = make_client(status_cache_ttl_s=5.0, cors_origins=[origin])
+    job_id = _submit(client, ce5)
+    url = f"/api/v1/jobs/{job_id}"
+    first = client.get(url)
+    assert first.status_code == 200
+    app: Any = client.app
+    stack = app.middleware_stack
+    entered: list[str] = []
+
+    async def counting(scope: Any, receive: Any, send: Any) -> None:
+        entered.append(scope["path"])
+        await stack(scope, receive, send)
+
+    app.middleware_stack = counting
+    hits = app.state.status_cache.hits
+    second = client.get(url)
+    assert second.content == first.content and second.headers["content-type"] == "application/json"
+    assert int(second.headers["content-length"]) == len(first.content)
+    assert entered == [] and app.state.status_cache.hits == hits + 1  # the fast path
+    cors = client.get(url, headers={"Origin": origin})
+    assert cors.status_code == 200 and cors.headers["access-control-allow-origin"] == origin
+    assert entered == [url] and app.state.status_cache.hits == hits + 2  # a hit too, inside CORS
+    assert client.get(url + "/deliveries").status_code == 200 and len(entered) == 2  # not a status poll
+
+
+def test_a_status_change_is_seen_through_the_fast_path_within_the_bound(make_client: Any, ce5: dict[str, Any]) -> None:
+    # The bound of a cached answer: the TTL, or max_refresh_s (2 s) for an entry the watcher renews
+    # when its batched read comes late. A hit that was never renewed would fail this.
+    client = make_client(status_cache_ttl_s=0.3, events_interval_s=0.1)
+    job_id = _submit(client, ce5)
+    url = f"/api/v1/jobs/{job_id}"
+    assert client.get(url).json()["status"] == "queued"
+    assert client.get(url).json()["status"] == "queued"  # a hit
+    _run_as_worker(client, job_id, 0.6)
+    changed_at = time.monotonic()
+    while (polled := client.get(url).json())["progress"] != 0.6:
+        assert time.monotonic() - changed_at < 2.0, polled
+        time.sleep(0.01)
+    assert polled["status"] == "running"
+    assert client.app.state.status_cache.hits >= 2  # type: ignore[attr-defined]
