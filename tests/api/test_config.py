@@ -129,3 +129,51 @@ def test_status_poll_access_records_are_dropped_before_they_are_made() -> None:
         "plain line",
     ]
     assert made == 3  # no record for the successful poll
+
+
+def test_writes_of_one_loop_turn_reach_the_socket_as_one_send() -> None:
+    import asyncio
+
+    from app.server import CoalescedWrites, http_protocol
+
+    class Transport:
+        def __init__(self) -> None:
+            self.sent: list[bytes] = []
+            self.closed = self.aborted = False
+
+        def write(self, data: bytes) -> None:
+            self.sent.append(data)
+
+        def is_closing(self) -> bool:
+            return self.closed
+
+        def close(self) -> None:
+            self.closed = True
+
+        def abort(self) -> None:
+            self.aborted = True
+
+        def get_extra_info(self, name: str) -> str:
+            return f"info:{name}"
+
+    async def main() -> None:
+        raw = Transport()
+        out = CoalescedWrites(raw)  # type: ignore[arg-type]
+        out.write(b"HTTP/1.1 200 OK\r\n\r\n")
+        out.write(b"{}")
+        assert raw.sent == []  # held until the loop's next turn
+        await asyncio.sleep(0)
+        assert raw.sent == [b"HTTP/1.1 200 OK\r\n\r\n{}"]
+        out.write(b"last")
+        out.close()  # what is pending goes out first
+        assert raw.sent[-1] == b"last" and raw.closed
+        assert out.get_extra_info("peername") == "info:peername"  # the rest is the transport's
+        other = Transport()
+        dropped = CoalescedWrites(other)  # type: ignore[arg-type]
+        dropped.write(b"never")
+        dropped.abort()
+        await asyncio.sleep(0)
+        assert other.sent == [] and other.aborted
+
+    asyncio.run(main())
+    assert http_protocol().__name__ == "CoalescingHttpToolsProtocol"
