@@ -32,6 +32,7 @@ Send = Callable[[Message], Awaitable[None]]
 ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
 
 JSON_HEADERS = [(b"content-type", b"application/json")]
+CONSULTED = "tubes.status_cache"  # scope key: this request's answer from the cache (bytes or None)
 
 
 @dataclass
@@ -154,7 +155,13 @@ class StatusHits:
 
     def hit(self, scope: Scope, *, decline_cross_origin: bool = False) -> bytes | None:
         """The cached body to answer ``scope`` with, or None. ``decline_cross_origin``: None for a
-        request with an ``Origin`` header (the caller is outside CORS, which must answer those)."""
+        request with an ``Origin`` header (the caller is outside CORS, which must answer those).
+
+        The cache is asked once per request: a second look (the middleware after the app's fast
+        path) gets the first answer, since a miss has made this request the entry's refresher.
+        """
+        if CONSULTED in scope:
+            return scope[CONSULTED]  # type: ignore[no-any-return]
         if scope["type"] != "http" or not self.cache.enabled or scope["method"] != "GET" or scope.get("query_string"):
             return None
         path: str = scope["path"]
@@ -170,14 +177,18 @@ class StatusHits:
             elif name == b"origin" and decline_cross_origin:
                 return None
         if header is None:
-            return None if self.read_requires_key else self.cache.get(job_id)
+            if self.read_requires_key:
+                return None
+            body = scope[CONSULTED] = self.cache.get(job_id)
+            return body
         scheme, _, token = header.decode("latin-1").partition(" ")
         if scheme.lower() != "bearer" or not token.strip():
             return None
         principal = self.keyring.lookup(token.strip())
         if principal is None:
             return None
-        return self.cache.get(job_id, principal.team, any_team=principal.admin)
+        body = scope[CONSULTED] = self.cache.get(job_id, principal.team, any_team=principal.admin)
+        return body
 
 
 async def send_body(send: Send, body: bytes) -> None:

@@ -221,3 +221,19 @@ def test_a_status_change_is_seen_through_the_fast_path_within_the_bound(make_cli
         time.sleep(0.01)
     assert polled["status"] == "running"
     assert client.app.state.status_cache.hits >= 2  # type: ignore[attr-defined]
+
+
+def test_the_poll_that_finds_its_entry_expired_reads_the_store(make_client: Any, ce5: dict[str, Any]) -> None:
+    # The fast path and the middleware ask the cache once between them: the miss that makes this
+    # request the entry's refresher must not turn into a stale hit at the second look.
+    from app.api.status_cache import _Entry
+
+    client = make_client(status_cache_ttl_s=0.3)
+    job_id = _submit(client, ce5)
+    url = f"/api/v1/jobs/{job_id}"
+    fresh = client.get(url)
+    cache = client.app.state.status_cache  # type: ignore[attr-defined]
+    cache._store(job_id, _Entry(b'{"stale": true}', time.monotonic() - 1.0))  # expired, not being refreshed
+    stale_hits = cache.stale_hits
+    assert client.get(url).json()["id"] == job_id == fresh.json()["id"]  # the route's answer
+    assert cache.stale_hits == stale_hits
