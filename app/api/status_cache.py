@@ -161,7 +161,7 @@ class StatusHits:
         path) gets the first answer, since a miss has made this request the entry's refresher.
         """
         if CONSULTED in scope:
-            return scope[CONSULTED]  # type: ignore[no-any-return]
+            return scope[CONSULTED]
         if scope["type"] != "http" or not self.cache.enabled or scope["method"] != "GET" or scope.get("query_string"):
             return None
         path: str = scope["path"]
