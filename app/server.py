@@ -92,8 +92,9 @@ class CoalescedWrites:
     when it sends it: two ``send`` system calls per status poll, 35 % of the API process's
     samples under 100 polling clients (py-spy; on loopback the kernel delivers to the reader
     inside the sender's call). Held until the loop's next turn they go out together, in the
-    same order; nothing is held longer than the callback that wrote it. ``close`` and ``abort``
-    act on what is pending first; everything else is the wrapped transport's.
+    same order; nothing is held longer than the callback that wrote it, and a large write is not
+    held at all. ``close`` and ``abort`` act on what is pending first; everything else is the
+    wrapped transport's.
     """
 
     __slots__ = ("_loop", "_pending", "_transport")
@@ -103,7 +104,13 @@ class CoalescedWrites:
         self._pending: list[bytes] = []
         self._loop = asyncio.get_running_loop()
 
+    LARGE = 64 * 1024  # a write this big goes out at once, after what is pending (not copied into a join)
+
     def write(self, data: bytes) -> None:
+        if len(data) >= self.LARGE:
+            self.flush()
+            self._transport.write(data)
+            return
         if not self._pending:
             self._loop.call_soon(self.flush)
         self._pending.append(data)

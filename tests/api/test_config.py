@@ -168,6 +168,11 @@ def test_writes_of_one_loop_turn_reach_the_socket_as_one_send() -> None:
         out.close()  # what is pending goes out first
         assert raw.sent[-1] == b"last" and raw.closed
         assert out.get_extra_info("peername") == "info:peername"  # the rest is the transport's
+        big = Transport()
+        streamed = CoalescedWrites(big)  # type: ignore[arg-type]
+        streamed.write(b"head")
+        streamed.write(b"x" * CoalescedWrites.LARGE)
+        assert big.sent == [b"head", b"x" * CoalescedWrites.LARGE]  # at once, in order, not joined
         other = Transport()
         dropped = CoalescedWrites(other)  # type: ignore[arg-type]
         dropped.write(b"never")
