@@ -7,6 +7,7 @@ here; workers started anywhere with the same REDIS_URL and DATABASE_URL share th
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import copy
 import logging
@@ -31,6 +32,16 @@ WORKER_NICENESS = 10
 _STATUS_POLL_PATH = re.compile(r"/api/v1/jobs/[^/?]+")
 
 
+def _is_status_poll(args: object) -> bool:
+    """Whether uvicorn's access record arguments are a successful status poll (``GET /api/v1/jobs/{id}``, 2xx)."""
+    # uvicorn's access record: (client address, method, path with query, HTTP version, status)
+    if isinstance(args, tuple) and len(args) == 5:
+        method, path, status = args[1], args[2], args[4]
+        if method == "GET" and isinstance(status, int) and 200 <= status < 300:
+            return isinstance(path, str) and _STATUS_POLL_PATH.fullmatch(path) is not None
+    return False
+
+
 class QuietStatusPolls(logging.Filter):
     """Leaves successful status polls (``GET /api/v1/jobs/{id}``, 2xx) out of the access log.
 
@@ -40,13 +51,7 @@ class QuietStatusPolls(logging.Filter):
     """
 
     def filter(self, record: logging.LogRecord) -> bool:
-        args = record.args
-        # uvicorn's access record: (client address, method, path with query, HTTP version, status)
-        if isinstance(args, tuple) and len(args) == 5:
-            method, path, status = args[1], args[2], args[4]
-            if method == "GET" and isinstance(status, int) and 200 <= status < 300:
-                return not (isinstance(path, str) and _STATUS_POLL_PATH.fullmatch(path))
-        return True
+        return not _is_status_poll(record.args)
 
 
 def uvicorn_log_config(log_status_polls: bool) -> dict[str, Any]:
@@ -58,6 +63,90 @@ def uvicorn_log_config(log_status_polls: bool) -> dict[str, Any]:
         config.setdefault("filters", {})["quiet_status_polls"] = {"()": QuietStatusPolls}
         config["loggers"]["uvicorn.access"]["filters"] = ["quiet_status_polls"]
     return config
+
+
+def skip_status_poll_records(logger: logging.Logger) -> None:
+    """Drop successful status polls at ``logger.info``, before a record is made for the filter to drop.
+
+    uvicorn calls ``access_logger.info(...)`` for every response; making the LogRecord (the
+    caller's frame lookup, the record itself) only for :class:`QuietStatusPolls` to throw it away
+    was about 12 % of the API process's time under 100 polling clients (py-spy). The filter stays
+    for records that come another way; what is written is the same.
+    """
+    if getattr(logger, "_tubes_quiet_polls", False):
+        return
+    info = logger.info
+
+    def quiet_info(msg: object, *args: object, **kwargs: Any) -> None:
+        if not _is_status_poll(args):
+            info(msg, *args, **kwargs)
+
+    logger.info = quiet_info  # type: ignore[method-assign]
+    logger._tubes_quiet_polls = True  # type: ignore[attr-defined]
+
+
+class CoalescedWrites:
+    """A transport whose writes within one turn of the event loop go to the socket as one send.
+
+    uvicorn writes a response's status line and headers when the app starts it and the body
+    when it sends it: two ``send`` system calls per status poll, 35 % of the API process's
+    samples under 100 polling clients (py-spy; on loopback the kernel delivers to the reader
+    inside the sender's call). Held until the loop's next turn they go out together, in the
+    same order; nothing is held longer than the callback that wrote it, and a large write is not
+    held at all. ``close`` and ``abort`` act on what is pending first; everything else is the
+    wrapped transport's.
+    """
+
+    __slots__ = ("_loop", "_pending", "_transport")
+
+    def __init__(self, transport: asyncio.Transport) -> None:
+        self._transport = transport
+        self._pending: list[bytes] = []
+        self._loop = asyncio.get_running_loop()
+
+    LARGE = 64 * 1024  # a write this big goes out at once, after what is pending (not copied into a join)
+
+    def write(self, data: bytes) -> None:
+        if len(data) >= self.LARGE:
+            self.flush()
+            self._transport.write(data)
+            return
+        if not self._pending:
+            self._loop.call_soon(self.flush)
+        self._pending.append(data)
+
+    def flush(self) -> None:
+        if not self._pending:
+            return
+        data = self._pending[0] if len(self._pending) == 1 else b"".join(self._pending)
+        self._pending.clear()
+        if not self._transport.is_closing():
+            self._transport.write(data)
+
+    def close(self) -> None:
+        self.flush()
+        self._transport.close()
+
+    def abort(self) -> None:
+        self._pending.clear()
+        self._transport.abort()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._transport, name)
+
+
+def http_protocol() -> Any:
+    """uvicorn's httptools protocol with :class:`CoalescedWrites` (``"auto"`` when httptools is missing)."""
+    try:
+        from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
+    except ImportError:
+        return "auto"
+
+    class CoalescingHttpToolsProtocol(HttpToolsProtocol):
+        def connection_made(self, transport: asyncio.Transport) -> None:  # type: ignore[override]
+            super().connection_made(CoalescedWrites(transport))  # type: ignore[arg-type]
+
+    return CoalescingHttpToolsProtocol
 
 
 def worker_command(settings: Settings) -> list[str]:
@@ -172,6 +261,8 @@ def run(host: str, port: int) -> None:
         worker.start()
         print(f"tubes: embedded worker started (store and broker in {settings.data_dir.resolve()})", flush=True)
     print(f"tubes: API on http://{host}:{port}/api/v1  (docs: http://{host}:{port}/docs)", flush=True)
+    if not settings.log_status_polls:
+        skip_status_poll_records(logging.getLogger("uvicorn.access"))
     try:
         uvicorn.run(
             create_app(settings),
@@ -180,6 +271,7 @@ def run(host: str, port: int) -> None:
             log_level="info",
             log_config=uvicorn_log_config(settings.log_status_polls),
             timeout_graceful_shutdown=10,
+            http=http_protocol(),
         )
     finally:
         if worker is not None:

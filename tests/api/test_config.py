@@ -90,3 +90,95 @@ def test_the_access_log_leaves_out_successful_status_polls_unless_asked() -> Non
         assert all(logger.filter(r) for r, _ in cases)
     finally:
         logger.filters.clear()
+
+
+def test_status_poll_access_records_are_dropped_before_they_are_made() -> None:
+    import logging
+
+    from app.server import skip_status_poll_records
+
+    logger = logging.getLogger("tests.access.quiet")
+    seen: list[str] = []
+
+    class Keep(logging.Handler):
+        def emit(self, record: logging.LogRecord) -> None:
+            seen.append(record.getMessage())
+
+    logger.addHandler(Keep())
+    logger.setLevel(logging.INFO)
+    logger.propagate = False
+    made = 0
+    real_make = logger.makeRecord
+
+    def counting_make(*args: object, **kwargs: object) -> logging.LogRecord:
+        nonlocal made
+        made += 1
+        return real_make(*args, **kwargs)  # type: ignore[arg-type]
+
+    logger.makeRecord = counting_make  # type: ignore[method-assign]
+    skip_status_poll_records(logger)
+    skip_status_poll_records(logger)  # idempotent: one wrapper
+    fmt = '%s - "%s %s HTTP/%s" %d'
+    logger.info(fmt, "127.0.0.1:5000", "GET", "/api/v1/jobs/abc", "1.1", 200)
+    logger.info(fmt, "127.0.0.1:5000", "GET", "/api/v1/jobs/abc", "1.1", 404)
+    logger.info(fmt, "127.0.0.1:5000", "POST", "/api/v1/jobs", "1.1", 202)
+    logger.info("plain %s", "line")
+    assert seen == [
+        '127.0.0.1:5000 - "GET /api/v1/jobs/abc HTTP/1.1" 404',
+        '127.0.0.1:5000 - "POST /api/v1/jobs HTTP/1.1" 202',
+        "plain line",
+    ]
+    assert made == 3  # no record for the successful poll
+
+
+def test_writes_of_one_loop_turn_reach_the_socket_as_one_send() -> None:
+    import asyncio
+
+    from app.server import CoalescedWrites, http_protocol
+
+    class Transport:
+        def __init__(self) -> None:
+            self.sent: list[bytes] = []
+            self.closed = self.aborted = False
+
+        def write(self, data: bytes) -> None:
+            self.sent.append(data)
+
+        def is_closing(self) -> bool:
+            return self.closed
+
+        def close(self) -> None:
+            self.closed = True
+
+        def abort(self) -> None:
+            self.aborted = True
+
+        def get_extra_info(self, name: str) -> str:
+            return f"info:{name}"
+
+    async def main() -> None:
+        raw = Transport()
+        out = CoalescedWrites(raw)  # type: ignore[arg-type]
+        out.write(b"HTTP/1.1 200 OK\r\n\r\n")
+        out.write(b"{}")
+        assert raw.sent == []  # held until the loop's next turn
+        await asyncio.sleep(0)
+        assert raw.sent == [b"HTTP/1.1 200 OK\r\n\r\n{}"]
+        out.write(b"last")
+        out.close()  # what is pending goes out first
+        assert raw.sent[-1] == b"last" and raw.closed
+        assert out.get_extra_info("peername") == "info:peername"  # the rest is the transport's
+        big = Transport()
+        streamed = CoalescedWrites(big)  # type: ignore[arg-type]
+        streamed.write(b"head")
+        streamed.write(b"x" * CoalescedWrites.LARGE)
+        assert big.sent == [b"head", b"x" * CoalescedWrites.LARGE]  # at once, in order, not joined
+        other = Transport()
+        dropped = CoalescedWrites(other)  # type: ignore[arg-type]
+        dropped.write(b"never")
+        dropped.abort()
+        await asyncio.sleep(0)
+        assert other.sent == [] and other.aborted
+
+    asyncio.run(main())
+    assert http_protocol().__name__ == "CoalescingHttpToolsProtocol"
