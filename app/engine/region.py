@@ -10,8 +10,9 @@ the same mesh again, so the shape may change (split, merge, open a hole) between
 The image of one 2-face (docs/tube.md, "The faces method"): where the mapped cells keep one
 orientation (no fold) and the mapped perimeter is a simple loop, the face's image is the region
 inside that loop (a local homeomorphism of a disc whose boundary goes once round a Jordan curve is
-onto the curve's inside); otherwise (a fold, a loop that crosses itself, a failed run) it is the union
-of the mapped triangles of its cells. The region is the union of every face's image.
+onto the curve's inside); without a fold but with a loop that meets itself, the points round which
+the loop winds; otherwise (a fold, a failed run) the union of the mapped triangles of its cells. The
+region is the union of every face's image.
 """
 
 from __future__ import annotations
@@ -99,6 +100,32 @@ def _triangles(xy: FloatArray, tri: IntArray) -> Any:
     return shapely.polygons(np.concatenate([pts, pts[:, :1]], axis=1)) if len(pts) else np.zeros(0, dtype=object)
 
 
+def winding_numbers(ring_xy: FloatArray, points_xy: FloatArray) -> NDArray[np.int64]:
+    """How many times the closed polyline ``ring_xy`` (first vertex not repeated) winds round each point."""
+    a = ring_xy[None, :, :] - points_xy[:, None, :]
+    b = np.roll(ring_xy, -1, axis=0)[None, :, :] - points_xy[:, None, :]
+    cross = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    dot = (a * b).sum(axis=2)
+    return np.rint(np.arctan2(cross, dot).sum(axis=1) / (2 * math.pi)).astype(np.int64)
+
+
+def _winding_region(loop_xy: FloatArray) -> Any:
+    """The points round which a mapped perimeter winds at least once: the loop noded at its crossings,
+    its cells polygonised, and the cells with a non-zero winding number kept."""
+    import shapely
+
+    if len(loop_xy) < 3 or not np.isfinite(loop_xy).all():
+        return shapely.Polygon()
+    noded = shapely.node(shapely.LineString(np.vstack([loop_xy, loop_xy[:1]])))
+    cells = np.array(list(shapely.get_parts(shapely.polygonize(shapely.get_parts(noded)))), dtype=object)
+    cells = cells[shapely.area(cells) > 0.0] if len(cells) else cells
+    if len(cells) == 0:
+        return shapely.Polygon()
+    inside = shapely.get_coordinates(shapely.point_on_surface(cells))
+    keep = winding_numbers(loop_xy, inside) != 0
+    return shapely.union_all(cells[keep]) if keep.any() else shapely.Polygon()
+
+
 def _union_largest_first(polys: list[Any]) -> Any:
     """Union of polygons, most of which lie inside a few large ones (the image of a box is mostly
     covered by a handful of its faces): the largest are united first, the polygons inside that
@@ -128,8 +155,9 @@ def mesh_region(view: MeshView, east_m: FloatArray, north_m: FloatArray) -> Any:
 
 def traced_region(
     view: MeshView, east_m: FloatArray, north_m: FloatArray, protrude_m: float = 0.0
-) -> tuple[Any, list[int]]:
-    """:func:`mesh_region`, and the folding faces whose image reaches out of the others'.
+) -> tuple[Any, list[int], list[int]]:
+    """:func:`mesh_region`, the folding faces whose image reaches out of the others', and the faces
+    traced by the winding rule (no fold seen at their cells' corners, a perimeter that meets itself).
 
     First the faces whose image is the inside of their mapped perimeter; then, for each face that
     folds (or whose perimeter crosses itself), the union of its triangles that are not inside the
@@ -152,7 +180,15 @@ def traced_region(
             polys.append(poly)
         else:
             fallback.append(f)
-    base = _union_largest_first(polys)
+    # A face that does not fold but whose perimeter meets itself (the two ends of a +-180 degree wind
+    # direction map to one line): its image is where the mapped perimeter winds round (degree theory:
+    # an orientation-keeping local homeomorphism covers a point once per turn), not the union of its
+    # triangles, whose chords across a coarse cell would cut into the hole.
+    winding = [f for f in fallback if not fold[f]]
+    for f in winding:
+        polys.append(_winding_region(xy[view.loops[f]]))
+    fallback = [f for f in fallback if fold[f]]
+    base = _union_largest_first([p for p in polys if not p.is_empty])
     shapely.prepare(base)
     extra: list[Any] = []
     protruding: list[int] = []
@@ -165,16 +201,11 @@ def traced_region(
             continue
         added = shapely.union_all(tris)
         extra.append(added)
-        if not fold[f]:
-            # No fold, only a perimeter that meets itself (a +-180 degree wind direction): a local
-            # homeomorphism maps the face's inside into the inside of its image, so the boundary is
-            # still the perimeter's image, refined by segments like any other.
-            continue
         outside = added.difference(base)
         if not outside.is_empty and not outside.buffer(-0.5 * protrude_m).is_empty:
             protruding.append(f)
     region = shapely.union_all([base, *extra]) if extra else base
-    return _tidy(region, orient), protruding
+    return _tidy(region, orient), protruding, winding
 
 
 def _tidy(region: Any, orient: Any) -> Any:

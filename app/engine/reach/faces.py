@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.engine.errors import CaseError
-from app.engine.reach.facemesh import FaceMesh
+from app.engine.reach.facemesh import LATTICE, FaceMesh
 from app.engine.reach.model import DescentModel, FloatArray, Progress, _simulate
 from app.engine.region import MeshView, RegionTube, traced_region
 
@@ -51,6 +51,8 @@ if TYPE_CHECKING:
 BASE_CELLS = 2
 #: Most refinement rounds (each one batch); the lattice allows 12 splits below the base cell.
 MAX_ROUNDS = 24
+#: Lattice size of a base cell (the lattice's half side over half the base cells per side).
+BASE_SIZE = 2 * LATTICE // BASE_CELLS
 #: Parameters that move the whole descent sideways: the atmosphere and the wind depend on altitude
 #: only, so their effect on every crossing is a translation, the same at every point of the box.
 #: The settings' minimum budget counts on them not being meshed.
@@ -184,6 +186,9 @@ def refine(
     east, north, _ = _simulate(model, _to_u(mesh, 0, columns, hw, n_parameters), alts)
     run = FacesRun(mesh, alts, east, north)
     seg_error: dict[tuple[int, int], float] = {}
+    # Faces traced by the winding rule, whose base cells were split once to look for a fold inside
+    # them (the rule is right only without one): the winding rule's price, paid once per face.
+    probed: set[int] = set()
     for _ in range(MAX_ROUNDS):
         if progress is not None:
             progress(min(0.95, len(mesh.nodes) / max_nodes), "faces")
@@ -193,11 +198,13 @@ def refine(
         seg_len = np.zeros(len(seg))
         seg_near = np.zeros(len(seg), dtype=bool)
         regions, folded = [], set()
+        to_probe: set[int] = set()
         for a in range(len(alts)):
             xy = np.column_stack([run.east_m[:, a], run.north_m[:, a]])
-            region, fallback = traced_region(view, xy[:, 0], xy[:, 1], tolerance_m)
+            region, fallback, wound = traced_region(view, xy[:, 0], xy[:, 1], tolerance_m)
             regions.append((xy, region))
             folded.update(fallback)
+            to_probe.update(f for f in wound if f not in probed)
             pa, pb = xy[seg[:, 0]], xy[seg[:, 1]]
             length = np.hypot(*(pa - pb).T)
             length = np.where(np.isfinite(length), length, 0.0)
@@ -228,7 +235,9 @@ def refine(
         # One queue: (error, size, kind, index); kind 0 = segment, 1 = cell.
         queue = [(float(seg_err[i]), float(seg_len[i]), 0, int(i)) for i in np.flatnonzero(seg_ok)]
         queue += [(float(cell_err[i]), float(cell_size[i]), 1, int(i)) for i in np.flatnonzero(cell_ok)]
-        if not queue:
+        probe = [k for k, f in zip(view.leaves, view.cell_face.tolist(), strict=True) if f in to_probe]
+        probe = [k for k in probe if mesh.cells[k][3] >= BASE_SIZE and mesh.can_split(k) and k not in cells]
+        if not queue and not probe:
             run.converged = True
             break
         queue.sort(key=lambda q: (-q[0], -q[1]))
@@ -237,11 +246,21 @@ def refine(
         chosen_cell: list[int] = []
         room = max_nodes - len(mesh.nodes)
         nodes = mesh.nodes
+        for k in probe:
+            new_nodes = [z for z in mesh.split_nodes(k) if mesh.node(z) is None and z not in planned]
+            if len(planned) + len(new_nodes) > room:
+                break
+            planned.update(new_nodes)
+            cells.append(k)
+            chosen_cell.append(len(cells) - 1)
+        probed.update(to_probe)
         for _err, _size, kind, i in queue:
             if kind == 0:
                 za, zb = nodes[seg[i, 0]], nodes[seg[i, 1]]
                 new = [tuple((x + y) // 2 for x, y in zip(za, zb, strict=True))]
             else:
+                if cells[i] in probe:
+                    continue  # split already as a fold probe this round
                 new = mesh.split_nodes(cells[i])
             new = [z for z in new if mesh.node(z) is None and z not in planned]
             if len(planned) + len(new) > room:
