@@ -32,6 +32,7 @@ layout: the `P_*` indices; per-stage layout: the `S_*` indices; state layout: th
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -87,6 +88,37 @@ S_PACKED_MASS_KG = 13  # canopies still packed in the capsule while this stage f
 NS = 14
 
 _GRAVITY_UP_MPS2 = -G0_MPS2
+
+
+class Air(NamedTuple):
+    """The air one descent flies through: a density table (`atmosphere.DensityTable`, unscaled:
+    `P_DENSITY_SCALE` scales it) and the descent's wind table (`wind.fill_wind_table`, already
+    rotated and scaled by its `P_WIND_ROTATION_RAD` and `P_WIND_SCALE`)."""
+
+    density_kg_m3: npt.NDArray[np.float64]
+    base_altitude_m: float  # altitude of the table's first value
+    inv_step_per_m: float  # 1 / the table's grid step
+    wind: npt.NDArray[np.float64]
+
+
+class Phase(NamedTuple):
+    """What `rhs` reads besides the time and the state: one descent's scalar parameters (`P_*`) and
+    air, the attached stage's parameters (`S_*`), the time it was triggered (s) and the mass of the
+    canopies still packed in the capsule (kg). A stage event starts a new phase."""
+
+    params: npt.NDArray[np.float64]
+    stage: npt.NDArray[np.float64]
+    t_stage: float
+    packed_mass_kg: float
+    air: Air
+
+
+@njit
+def _air_at(altitude_m: float, air: Air, density_scale: float) -> tuple[float, float, float, float, float]:
+    """Density (kg/m^3, scaled), wind (m/s) and its altitude gradient (1/s) at an altitude."""
+    rho = table_density_kg_m3(altitude_m, air.density_kg_m3, air.base_altitude_m, air.inv_step_per_m) * density_scale
+    we, wn, dwe, dwn = table_wind(altitude_m, air.wind)
+    return rho, we, wn, dwe, dwn
 
 
 @njit
@@ -249,34 +281,17 @@ def capsule_com(y: npt.NDArray[np.float64], cg_m: float) -> tuple[float, float, 
 
 
 @njit
-def rhs(
-    t: float,
-    y: npt.NDArray[np.float64],
-    P: npt.NDArray[np.float64],
-    stage: npt.NDArray[np.float64],
-    t_stage: float,
-    packed_mass_kg: float,
-    rho_table: npt.NDArray[np.float64],
-    rho_base_m: float,
-    rho_inv_step: float,
-    W: npt.NDArray[np.float64],
-    dy: npt.NDArray[np.float64],
-) -> bool:
+def rhs(t: float, y: npt.NDArray[np.float64], phase: Phase, dy: npt.NDArray[np.float64]) -> bool:
     """Time derivative of the state into `dy`; False if the mass matrix is singular (or the state NaN).
 
     Parameters
     ----------
     t : time since deployment, s.
     y : state (see module docstring).
-    P : scalar parameters (`P_*`).
-    stage : the attached stage's parameters (`S_*`).
-    t_stage : time at which that stage was triggered, s.
-    packed_mass_kg : mass of canopies still packed in the capsule, kg.
-    rho_table, rho_base_m, rho_inv_step : density table (`atmosphere.DensityTable`): values
-        (kg/m^3), altitude of the first (m) and 1 / grid step (1/m); `P_DENSITY_SCALE` scales it.
-    W : this descent's prepared wind table (`wind.fill_wind_table`), already rotated and scaled.
+    phase : the descent's parameters and air and the attached stage (`Phase`).
     dy : output, same layout as y.
     """
+    P, stage, t_stage, packed_mass_kg, air = phase
     aero = P[P_AERO_ON] > 0.5
     mc = P[P_CAPSULE_MASS_KG] + packed_mass_kg
     lc = P[P_CAPSULE_CG_M]
@@ -315,8 +330,7 @@ def rhs(
     fc2 = 0.0
     cds_c = P[P_CAPSULE_CDS_M2]
     if aero and cds_c > 0.0:
-        rho_c = table_density_kg_m3(alt_c, rho_table, rho_base_m, rho_inv_step) * rho_scale
-        we, wn, _, _ = table_wind(alt_c, W)
+        rho_c, we, wn, _, _ = _air_at(alt_c, air, rho_scale)
         r0 = vo0 + c01 * xc1 + c02 * xc2 - we
         r1 = vo1 + c11 * xc1 + c12 * xc2 - wn
         r2 = vo2 + c21 * xc1 + c22 * xc2
@@ -326,8 +340,7 @@ def rhs(
         fc2 = k * r2
 
     # --- canopy relative velocity (body p) and air data
-    rho_p = table_density_kg_m3(alt_p, rho_table, rho_base_m, rho_inv_step) * rho_scale
-    we, wn, dwe, dwn = table_wind(alt_p, W)
+    rho_p, we, wn, dwe, dwn = _air_at(alt_p, air, rho_scale)
     u0 = vo0 - we
     u1 = vo1 - wn
     vr0 = p00 * u0 + p10 * u1 + p20 * vo2

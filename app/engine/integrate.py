@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 import os
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -63,12 +64,14 @@ from app.engine.dynamics import (
     Y_CAPSULE_RATE_RADPS,
     Y_PARACHUTE_QUATERNION,
     Y_PARACHUTE_RATE_RADPS,
+    Air,
+    Phase,
     capsule_com,
     rhs,
     stage_drag_area_m2,
 )
 from app.engine.jit import njit
-from app.engine.rosenbrock import ND, dynamic_jacobian, factorise, spectral_radius, w_step, workspace
+from app.engine.rosenbrock import dynamic_jacobian, factorise, spectral_radius, w_step, workspace
 from app.engine.wind import NW, fill_wind_table
 
 # OpenMP's threads wait for work by spinning by default. Between two batches that spin takes the
@@ -195,20 +198,7 @@ def _error_norm(w: npt.NDArray[np.float64], y: npt.NDArray[np.float64], rtol: fl
 
 
 @njit
-def _dopri5_step(
-    t: float,
-    h: float,
-    y: npt.NDArray[np.float64],
-    w: npt.NDArray[np.float64],
-    P: npt.NDArray[np.float64],
-    st: npt.NDArray[np.float64],
-    t_stage: float,
-    packed: float,
-    rho_table: npt.NDArray[np.float64],
-    rho_base_m: float,
-    rho_inv_step: float,
-    W: npt.NDArray[np.float64],
-) -> bool:
+def _dopri5_step(t: float, h: float, y: npt.NDArray[np.float64], w: npt.NDArray[np.float64], phase: Phase) -> bool:
     """One Dormand-Prince step from (t, y) with w[_K1] = f(t, y): w[_YNEW] = y(t + h), w[_K7] its
     derivative, w[_ERR] the error estimate. False if an evaluation failed."""
     k1 = w[_K1]
@@ -222,62 +212,83 @@ def _dopri5_step(
     yn = w[_YNEW]
     for i in range(NY):
         yt[i] = y[i] + h * _A21 * k1[i]
-    ok = rhs(t + _C2 * h, yt, P, st, t_stage, packed, rho_table, rho_base_m, rho_inv_step, W, k2)
+    ok = rhs(t + _C2 * h, yt, phase, k2)
     for i in range(NY):
         yt[i] = y[i] + h * (_A31 * k1[i] + _A32 * k2[i])
-    ok &= rhs(t + _C3 * h, yt, P, st, t_stage, packed, rho_table, rho_base_m, rho_inv_step, W, k3)
+    ok &= rhs(t + _C3 * h, yt, phase, k3)
     for i in range(NY):
         yt[i] = y[i] + h * (_A41 * k1[i] + _A42 * k2[i] + _A43 * k3[i])
-    ok &= rhs(t + _C4 * h, yt, P, st, t_stage, packed, rho_table, rho_base_m, rho_inv_step, W, k4)
+    ok &= rhs(t + _C4 * h, yt, phase, k4)
     for i in range(NY):
         yt[i] = y[i] + h * (_A51 * k1[i] + _A52 * k2[i] + _A53 * k3[i] + _A54 * k4[i])
-    ok &= rhs(t + _C5 * h, yt, P, st, t_stage, packed, rho_table, rho_base_m, rho_inv_step, W, k5)
+    ok &= rhs(t + _C5 * h, yt, phase, k5)
     for i in range(NY):
         yt[i] = y[i] + h * (_A61 * k1[i] + _A62 * k2[i] + _A63 * k3[i] + _A64 * k4[i] + _A65 * k5[i])
-    ok &= rhs(t + h, yt, P, st, t_stage, packed, rho_table, rho_base_m, rho_inv_step, W, k6)
+    ok &= rhs(t + h, yt, phase, k6)
     for i in range(NY):
         yn[i] = y[i] + h * (_B1 * k1[i] + _B3 * k3[i] + _B4 * k4[i] + _B5 * k5[i] + _B6 * k6[i])
-    ok &= rhs(t + h, yn, P, st, t_stage, packed, rho_table, rho_base_m, rho_inv_step, W, k7)
+    ok &= rhs(t + h, yn, phase, k7)
     err = w[_ERR]
     for i in range(NY):
         err[i] = h * (_E1 * k1[i] + _E3 * k3[i] + _E4 * k4[i] + _E5 * k5[i] + _E6 * k6[i] + _E7 * k7[i])
     return ok
 
 
+class Batch(NamedTuple):
+    """What `integrate_batch` flies: N descents' start rows, parameters and stages, the air they share
+    and the altitudes whose downward crossings are recorded. Flat, not nested: numba hands a parallel
+    loop one level of tuple."""
+
+    y0: npt.NDArray[np.float64]  # (N, NY) initial states
+    t0: npt.NDArray[np.float64]  # (N,) their times since deployment, s (0 at deployment)
+    stage0: npt.NDArray[np.int64]  # (N,) indices of the stages attached then
+    stage_time0: npt.NDArray[np.float64]  # (N,) times those stages were triggered, s (ramps run from there)
+    params: npt.NDArray[np.float64]  # (N, NP) scalar parameters
+    stages: npt.NDArray[np.float64]  # (N, n_stages, NS) stage tables
+    density_kg_m3: npt.NDArray[np.float64]  # density table (`atmosphere.DensityTable`), unscaled
+    density_base_altitude_m: float  # altitude of its first value
+    density_inv_step_per_m: float  # 1 / its grid step
+    wind_altitude_m: npt.NDArray[np.float64]  # nominal wind profile, rotated and scaled per row (`_air`)
+    wind_east_mps: npt.NDArray[np.float64]
+    wind_north_mps: npt.NDArray[np.float64]
+    levels_m: npt.NDArray[np.float64]  # (L,) altitudes, m
+
+
+@njit
+def _air(batch: Batch, P: npt.NDArray[np.float64]) -> Air:
+    """The batch's air as one descent with parameters P flies through it (its wind rotated and scaled)."""
+    W = np.empty((NW, batch.wind_altitude_m.size))
+    rotation = P[P_WIND_ROTATION_RAD]
+    fill_wind_table(batch.wind_altitude_m, batch.wind_east_mps, batch.wind_north_mps, rotation, P[P_WIND_SCALE], W)
+    return Air(batch.density_kg_m3, batch.density_base_altitude_m, batch.density_inv_step_per_m, W)
+
+
+@njit
+def _record(
+    history: npt.NDArray[np.float64], row: int, t: float, k: int, phase: Phase, y: npt.NDArray[np.float64]
+) -> None:
+    """History row `row`: time, stage index, drag area, state."""
+    history[row, H_TIME] = t
+    history[row, H_STAGE] = k
+    history[row, H_CDS] = stage_drag_area_m2(phase.stage, t - phase.t_stage)
+    history[row, H_STATE:] = y
+
+
 @njit
 def integrate_one(
-    y0: npt.NDArray[np.float64],
-    t0: float,
-    stage0: int,
-    t_stage0: float,
-    P: npt.NDArray[np.float64],
-    stages: npt.NDArray[np.float64],
-    rho_table: npt.NDArray[np.float64],
-    rho_base_m: float,
-    rho_inv_step: float,
-    wind_alt_m: npt.NDArray[np.float64],
-    wind_east_mps: npt.NDArray[np.float64],
-    wind_north_mps: npt.NDArray[np.float64],
-    levels_m: npt.NDArray[np.float64],
+    batch: Batch,
+    row: int,
     crossings: npt.NDArray[np.float64],
     history: npt.NDArray[np.float64],
     counters: npt.NDArray[np.int64],
 ) -> tuple[int, int, int, int]:
-    """Integrate one descent.
+    """Integrate one descent of a batch.
 
     Parameters
     ----------
-    y0 : initial state (NY,), at time t0.
-    t0 : start time since deployment, s (0 at deployment).
-    stage0 : index of the stage attached at t0.
-    t_stage0 : time that stage was triggered, s (its drag-area ramp runs from there).
-    P : scalar parameters (NP,).
-    stages : stage table (n_stages, NS).
-    rho_table, rho_base_m, rho_inv_step : density table (see `dynamics.rhs`).
-    wind_alt_m, wind_east_mps, wind_north_mps : nominal wind profile (rotated and scaled here by
-        the row's `P_WIND_ROTATION_RAD` and `P_WIND_SCALE`).
-    levels_m : altitudes (m) whose downward crossings are recorded.
-    crossings : output (len(levels_m), NX), pre-filled with NaN by the caller.
+    batch : the descents (`Batch`).
+    row : the descent's row in the batch.
+    crossings : output (L, NX), pre-filled with NaN by the caller.
     history : output (n_rows, NH) of accepted steps; pass a (0, NH) array to record nothing.
     counters : output (NC,) work counters (`C_*`), added to.
 
@@ -285,11 +296,13 @@ def integrate_one(
     -------
     status, accepted steps, right-hand-side evaluations, history rows written.
     """
-    y = y0.copy()
+    P = batch.params[row]
+    stages = batch.stages[row]
+    levels_m = batch.levels_m
+    y = batch.y0[row].copy()
     w = np.empty((_NWORK, NY))
-    Jd, GT, LU, piv, A, X, wwork = workspace()
-    W = np.empty((NW, wind_alt_m.size))
-    fill_wind_table(wind_alt_m, wind_east_mps, wind_north_mps, P[P_WIND_ROTATION_RAD], P[P_WIND_SCALE], W)
+    ws = workspace()
+    air = _air(batch, P)
     k1 = w[_K1]
 
     n_stages = stages.shape[0]
@@ -303,10 +316,9 @@ def integrate_one(
     for i in range(NY):
         w[_SCALE, i] = atol_m if i < 6 else atol_m * 0.1
 
-    k = stage0
-    t_stage = t_stage0
-    packed = stages[k, S_PACKED_MASS_KG]
-    t = t0
+    k = batch.stage0[row]
+    phase = Phase(P, stages[k], batch.stage_time0[row], stages[k, S_PACKED_MASS_KG], air)
+    t = batch.t0[row]
     h = min(0.01, max_step)
     n_steps = 0
     n_rhs = 1
@@ -326,15 +338,12 @@ def integrate_one(
     jac_fresh = False  # Jacobian taken at the current point
     h_lu = -1.0  # step the factorisation is for (negative: none)
     rejected_last = False
-    if not rhs(t, y, P, stages[k], t_stage, packed, rho_table, rho_base_m, rho_inv_step, W, k1):
+    if not rhs(t, y, phase, k1):
         return STATUS_SINGULAR, 0, n_rhs, 0
     com0 = capsule_com(y, lc)
 
     if history.shape[0] > 0:
-        history[0, H_TIME] = t
-        history[0, H_STAGE] = k
-        history[0, H_CDS] = stage_drag_area_m2(stages[k], t - t_stage)
-        history[0, H_STATE:] = y
+        _record(history, 0, t, k, phase, y)
         n_hist = 1
 
     while True:
@@ -348,9 +357,8 @@ def integrate_one(
         t_next = math.inf
         if k + 1 < n_stages and stages[k + 1, S_TRIGGER_KIND] < 0.5:
             t_next = stages[k + 1, S_TRIGGER_VALUE]
-        st = stages[k]
-        corner, hold = _drag_area_phase(st, t - t_stage)
-        t_corner = t_stage + corner
+        corner, hold = _drag_area_phase(phase.stage, t - phase.t_stage)
+        t_corner = phase.t_stage + corner
         if implicit and not hold:
             implicit = False  # a drag-area ramp begins: the explicit method follows it
             h = min(h, h_explicit)
@@ -383,9 +391,7 @@ def integrate_one(
             if rejected_last and not jac_fresh:
                 jac_age = _JAC_EVERY  # a stale Jacobian may be why: take a new one
             if jac_age >= _JAC_EVERY:
-                if not dynamic_jacobian(
-                    t, y, k1, P, st, t_stage, packed, rho_table, rho_base_m, rho_inv_step, W, Jd, w[_YTMP], w[_ERR]
-                ):
+                if not dynamic_jacobian(t, y, k1, phase, ws):
                     return STATUS_SINGULAR, n_steps, n_rhs, n_hist
                 n_rhs += NY - 2
                 counters[C_JACOBIANS] += 1
@@ -394,7 +400,7 @@ def integrate_one(
                 h_lu = -1.0
             if h != h_lu:
                 counters[C_FACTORISATIONS] += 1
-                if not factorise(h, y, Jd, GT, LU, piv, A, X, wwork[-1, :ND]):
+                if not factorise(h, y, ws):
                     # I / (h gamma) - J singular (not seen in practice): step explicitly instead.
                     implicit = False
                     h_lu = -1.0
@@ -402,13 +408,10 @@ def integrate_one(
                     trial_every = min(2 * trial_every, _TRIAL_MAX)
                     continue
                 h_lu = h
-            ok = w_step(
-                t, h, y, k1, w[_YNEW], w[_ERR], wwork, GT, A, X,
-                P, st, t_stage, packed, rho_table, rho_base_m, rho_inv_step, W,
-            )  # fmt: skip
+            ok = w_step(t, h, y, k1, w[_YNEW], w[_ERR], ws, phase)
             n_rhs += 3
         else:
-            ok = _dopri5_step(t, h, y, w, P, st, t_stage, packed, rho_table, rho_base_m, rho_inv_step, W)
+            ok = _dopri5_step(t, h, y, w, phase)
             n_rhs += 6
         if not ok:
             return STATUS_SINGULAR, n_steps, n_rhs, n_hist
@@ -422,7 +425,7 @@ def integrate_one(
                 h = h_explicit
                 h_cap = math.inf
                 cap_left = 0
-                if n_backoff < _BACKOFFS and h * spectral_radius(y, Jd, w[_YTMP], w[_ERR]) >= _PARKED_HRHO:
+                if n_backoff < _BACKOFFS and h * spectral_radius(y, ws) >= _PARKED_HRHO:
                     n_backoff += 1
                     h_cap = _EXPLICIT_BACKOFF * h
                     cap_left = _BACKOFF_STEPS
@@ -489,7 +492,7 @@ def integrate_one(
             y[i] = ynew[i]
         if implicit:
             # The W-method has no first-same-as-last stage: evaluate at the new point.
-            if not rhs(t, y, P, st, t_stage, packed, rho_table, rho_base_m, rho_inv_step, W, k1):
+            if not rhs(t, y, phase, k1):
                 return STATUS_SINGULAR, n_steps, n_rhs, n_hist
             n_rhs += 1
             counters[C_W_STEPS] += 1
@@ -509,10 +512,7 @@ def integrate_one(
         com0 = com1
 
         if n_hist > 0 and n_hist < history.shape[0]:
-            history[n_hist, H_TIME] = t
-            history[n_hist, H_STAGE] = k
-            history[n_hist, H_CDS] = stage_drag_area_m2(stages[k], t - t_stage)
-            history[n_hist, H_STATE:] = y
+            _record(history, n_hist, t, k, phase, y)
             n_hist += 1
 
         if landed:
@@ -527,9 +527,8 @@ def integrate_one(
         if time_event and k + 1 < n_stages:
             # The next stage is attached; the previous one is released at this instant.
             k += 1
-            t_stage = t
-            packed = stages[k, S_PACKED_MASS_KG]
-            if not rhs(t, y, P, stages[k], t_stage, packed, rho_table, rho_base_m, rho_inv_step, W, k1):
+            phase = Phase(P, stages[k], t, stages[k, S_PACKED_MASS_KG], air)
+            if not rhs(t, y, phase, k1):
                 return STATUS_SINGULAR, n_steps, n_rhs, n_hist
             n_rhs += 1
             h = min(h, 0.01)
@@ -574,128 +573,46 @@ def _drag_area_phase(stage: npt.NDArray[np.float64], since_trigger_s: float) -> 
     return math.inf, True
 
 
+_Outputs = tuple[
+    npt.NDArray[np.float64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]
+]
+
+
 @njit
-def _run_rows(
-    i: int,
-    Y0: npt.NDArray[np.float64],
-    T0: npt.NDArray[np.float64],
-    K0: npt.NDArray[np.int64],
-    TS0: npt.NDArray[np.float64],
-    P: npt.NDArray[np.float64],
-    stages: npt.NDArray[np.float64],
-    rho_table: npt.NDArray[np.float64],
-    rho_base_m: float,
-    rho_inv_step: float,
-    wind_alt_m: npt.NDArray[np.float64],
-    wind_east_mps: npt.NDArray[np.float64],
-    wind_north_mps: npt.NDArray[np.float64],
-    levels_m: npt.NDArray[np.float64],
-    crossings: npt.NDArray[np.float64],
-    status: npt.NDArray[np.int64],
-    steps: npt.NDArray[np.int64],
-    calls: npt.NDArray[np.int64],
-    counters: npt.NDArray[np.int64],
-) -> None:
-    hist = np.empty((0, NH))
-    s, st, nc, _ = integrate_one(
-        Y0[i],
-        T0[i],
-        K0[i],
-        TS0[i],
-        P[i],
-        stages[i],
-        rho_table,
-        rho_base_m,
-        rho_inv_step,
-        wind_alt_m,
-        wind_east_mps,
-        wind_north_mps,
-        levels_m,
-        crossings[i],
-        hist,
-        counters[i],
+def _outputs(batch: Batch) -> _Outputs:
+    """The batch's output arrays: crossings (N, L, NX) NaN where not crossed, status (N,), accepted
+    steps (N,), rhs calls (N,), work counters (N, NC)."""
+    n = batch.y0.shape[0]
+    return (
+        np.full((n, batch.levels_m.size, NX), np.nan),
+        np.zeros(n, dtype=np.int64),
+        np.zeros(n, dtype=np.int64),
+        np.zeros(n, dtype=np.int64),
+        np.zeros((n, NC), dtype=np.int64),
     )
-    status[i] = s
-    steps[i] = st
-    calls[i] = nc
+
+
+@njit
+def _run_row(batch: Batch, i: int, out: _Outputs) -> None:
+    crossings, status, steps, calls, counters = out
+    hist = np.empty((0, NH))
+    status[i], steps[i], calls[i], _ = integrate_one(batch, i, crossings[i], hist, counters[i])
 
 
 @njit(parallel=True)
-def integrate_batch(
-    Y0: npt.NDArray[np.float64],
-    T0: npt.NDArray[np.float64],
-    K0: npt.NDArray[np.int64],
-    TS0: npt.NDArray[np.float64],
-    P: npt.NDArray[np.float64],
-    stages: npt.NDArray[np.float64],
-    rho_table: npt.NDArray[np.float64],
-    rho_base_m: float,
-    rho_inv_step: float,
-    wind_alt_m: npt.NDArray[np.float64],
-    wind_east_mps: npt.NDArray[np.float64],
-    wind_north_mps: npt.NDArray[np.float64],
-    levels_m: npt.NDArray[np.float64],
-) -> tuple[
-    npt.NDArray[np.float64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]
-]:
+def integrate_batch(batch: Batch) -> _Outputs:
     """Integrate N descents in parallel (call it with `numba.set_parallel_chunksize(1)`: rows one at a
-    time, see `simulation._integrate`).
-
-    Parameters
-    ----------
-    Y0 : (N, NY) initial states; T0 (N,) their times since deployment, s; K0 (N,) attached stage
-        indices; TS0 (N,) the times those stages were triggered, s.
-    P : (N, NP) scalar parameters. stages : (N, n_stages, NS).
-    rho_table, rho_base_m, rho_inv_step : the density table shared by all rows.
-    wind_* : the nominal wind profile shared by all rows. levels_m : (L,) altitudes to record.
-
-    Returns
-    -------
-    crossings (N, L, NX) NaN where not crossed, status (N,), accepted steps (N,), rhs calls (N,),
-    work counters (N, NC).
-    """
-    n = Y0.shape[0]
-    crossings = np.full((n, levels_m.size, NX), np.nan)
-    status = np.zeros(n, dtype=np.int64)
-    steps = np.zeros(n, dtype=np.int64)
-    calls = np.zeros(n, dtype=np.int64)
-    counters = np.zeros((n, NC), dtype=np.int64)
-    for i in nb.prange(n):
-        _run_rows(
-            i, Y0, T0, K0, TS0, P, stages, rho_table, rho_base_m, rho_inv_step,
-            wind_alt_m, wind_east_mps, wind_north_mps, levels_m, crossings, status, steps, calls, counters,
-        )  # fmt: skip
-    return crossings, status, steps, calls, counters
+    time, see `simulation._integrate`); returns `_outputs`' arrays, filled."""
+    out = _outputs(batch)
+    for i in nb.prange(batch.y0.shape[0]):
+        _run_row(batch, i, out)
+    return out
 
 
 @njit
-def integrate_serial(
-    Y0: npt.NDArray[np.float64],
-    T0: npt.NDArray[np.float64],
-    K0: npt.NDArray[np.int64],
-    TS0: npt.NDArray[np.float64],
-    P: npt.NDArray[np.float64],
-    stages: npt.NDArray[np.float64],
-    rho_table: npt.NDArray[np.float64],
-    rho_base_m: float,
-    rho_inv_step: float,
-    wind_alt_m: npt.NDArray[np.float64],
-    wind_east_mps: npt.NDArray[np.float64],
-    wind_north_mps: npt.NDArray[np.float64],
-    levels_m: npt.NDArray[np.float64],
-) -> tuple[
-    npt.NDArray[np.float64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]
-]:
+def integrate_serial(batch: Batch) -> _Outputs:
     """`integrate_batch` on the calling thread (no thread-pool wake-up): for one or two rows."""
-    n = Y0.shape[0]
-    crossings = np.full((n, levels_m.size, NX), np.nan)
-    status = np.zeros(n, dtype=np.int64)
-    steps = np.zeros(n, dtype=np.int64)
-    calls = np.zeros(n, dtype=np.int64)
-    counters = np.zeros((n, NC), dtype=np.int64)
-    for i in range(n):
-        _run_rows(
-            i, Y0, T0, K0, TS0, P, stages, rho_table, rho_base_m, rho_inv_step,
-            wind_alt_m, wind_east_mps, wind_north_mps, levels_m, crossings, status, steps, calls, counters,
-        )  # fmt: skip
-    return crossings, status, steps, calls, counters
+    out = _outputs(batch)
+    for i in range(batch.y0.shape[0]):
+        _run_row(batch, i, out)
+    return out

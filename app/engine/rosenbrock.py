@@ -24,6 +24,7 @@ y1 = y + sum_i m_i u_i.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 import numpy.typing as npt
@@ -36,6 +37,7 @@ from app.engine.dynamics import (
     Y_HINGE_VELOCITY_MPS,
     Y_PARACHUTE_QUATERNION,
     Y_PARACHUTE_RATE_RADPS,
+    Phase,
     rhs,
 )
 from app.engine.jit import njit
@@ -98,20 +100,22 @@ _U1, _U2, _U3, _U4, _YT, _F, _Z = range(7)
 NWORK = 7
 
 
+class Workspace(NamedTuple):
+    """Arrays of one descent's W-method (`workspace`)."""
+
+    Jd: npt.NDArray[np.float64]  # dynamic Jacobian rows (ND, NY)
+    GT: npt.NDArray[np.float64]  # the reduced solve G^T (NY - 2, ND)
+    LU: npt.NDArray[np.float64]  # the 9x9 LU G is built from (ND, ND)
+    piv: npt.NDArray[np.int64]  # its pivots (ND,)
+    A: npt.NDArray[np.float64]  # per body the quaternion block (d I - S)^-1 (2, 4, 4)
+    X: npt.NDArray[np.float64]  # per body (1/2) Xi(q) (2, 4, 3)
+    work: npt.NDArray[np.float64]  # the stage work rows (NWORK, NY), also scratch between steps
+
+
 @njit
-def workspace() -> tuple[
-    npt.NDArray[np.float64],
-    npt.NDArray[np.float64],
-    npt.NDArray[np.float64],
-    npt.NDArray[np.int64],
-    npt.NDArray[np.float64],
-    npt.NDArray[np.float64],
-    npt.NDArray[np.float64],
-]:
-    """Arrays of one descent's W-method: dynamic Jacobian rows (ND, NY), the reduced solve G^T
-    (NY - 2, ND) with the 9x9 LU and its pivots it is built from, per body the quaternion blocks
-    A = (d I - S)^-1 (4, 4) and X = (1/2) Xi(q) (4, 3), and the stage work rows (NWORK, NY)."""
-    return (
+def workspace() -> Workspace:
+    """A zeroed `Workspace`."""
+    return Workspace(
         np.zeros((ND, NY)),
         np.zeros((NY - 2, ND)),
         np.zeros((ND, ND)),
@@ -178,23 +182,13 @@ def lu_solve(LU: npt.NDArray[np.float64], piv: npt.NDArray[np.int64], b: npt.NDA
 
 @njit
 def dynamic_jacobian(
-    t: float,
-    y: npt.NDArray[np.float64],
-    f0: npt.NDArray[np.float64],
-    P: npt.NDArray[np.float64],
-    st: npt.NDArray[np.float64],
-    t_stage: float,
-    packed: float,
-    rho_table: npt.NDArray[np.float64],
-    rho_base_m: float,
-    rho_inv_step: float,
-    W: npt.NDArray[np.float64],
-    Jd: npt.NDArray[np.float64],
-    ytmp: npt.NDArray[np.float64],
-    ftmp: npt.NDArray[np.float64],
+    t: float, y: npt.NDArray[np.float64], f0: npt.NDArray[np.float64], phase: Phase, ws: Workspace
 ) -> bool:
-    """Forward differences of the dynamic rows of df/dy into Jd (ND, NY); False if an evaluation
+    """Forward differences of the dynamic rows of df/dy into ws.Jd (ND, NY); False if an evaluation
     failed. Columns 0 and 1 stay zero: the motion does not depend on the horizontal position."""
+    Jd = ws.Jd
+    ytmp = ws.work[_YT]
+    ftmp = ws.work[_F]
     for i in range(NY):
         ytmp[i] = y[i]
     for r in range(ND):
@@ -203,7 +197,7 @@ def dynamic_jacobian(
     for j in range(2, NY):
         d = 1.5e-8 * max(abs(y[j]), 1.0)
         ytmp[j] = y[j] + d
-        if not rhs(t, ytmp, P, st, t_stage, packed, rho_table, rho_base_m, rho_inv_step, W, ftmp):
+        if not rhs(t, ytmp, phase, ftmp):
             return False
         ytmp[j] = y[j]
         inv = 1.0 / d
@@ -213,19 +207,9 @@ def dynamic_jacobian(
 
 
 @njit
-def factorise(
-    h: float,
-    y: npt.NDArray[np.float64],
-    Jd: npt.NDArray[np.float64],
-    GT: npt.NDArray[np.float64],
-    LU: npt.NDArray[np.float64],
-    piv: npt.NDArray[np.int64],
-    A: npt.NDArray[np.float64],
-    X: npt.NDArray[np.float64],
-    zs: npt.NDArray[np.float64],
-) -> bool:
-    """Prepare solves with I / (h gamma) - W, W = exact kinematic rows at y + the dynamic rows Jd;
-    False if singular. zs: (ND,) scratch.
+def factorise(h: float, y: npt.NDArray[np.float64], ws: Workspace) -> bool:
+    """Prepare solves with I / (h gamma) - W, W = exact kinematic rows at y + the dynamic rows ws.Jd;
+    False if singular.
 
     Eliminating the altitude (u_alt = (r_alt + u_vup) / d) and both quaternions
     (u_q = A (r_q + X u_omega)) leaves M z = r_dyn + J_alt r_alt / d + sum_b J_qb A_b r_qb for the
@@ -233,6 +217,8 @@ def factorise(
     rate columns. z is then one product, z = G r[2:], with G = M^-1 [J_alt / d, E_dyn, J_q A]
     arranged by state index: G^T is stored, so the solve runs along contiguous rows.
     """
+    Jd, GT, LU, piv, A, X, work = ws
+    zs = work[_Z, :ND]
     d = 1.0 / (h * GAMMA)
     for b in range(2):
         iq = _QUAT[b]
@@ -307,15 +293,12 @@ def factorise(
 
 
 @njit
-def solve(
-    h: float,
-    GT: npt.NDArray[np.float64],
-    A: npt.NDArray[np.float64],
-    X: npt.NDArray[np.float64],
-    u: npt.NDArray[np.float64],
-    zs: npt.NDArray[np.float64],
-) -> None:
-    """u <- (I / (h gamma) - W)^-1 u with `factorise`'s output (for the same h); zs: (ND,) scratch."""
+def solve(h: float, ws: Workspace, u: npt.NDArray[np.float64]) -> None:
+    """u <- (I / (h gamma) - W)^-1 u with `factorise`'s output in ws (for the same h)."""
+    GT = ws.GT
+    A = ws.A
+    X = ws.X
+    zs = ws.work[_Z, :ND]
     d = 1.0 / (h * GAMMA)
     for r in range(ND):
         zs[r] = 0.0
@@ -366,11 +349,12 @@ def w_matvec(
 
 
 @njit
-def spectral_radius(
-    y: npt.NDArray[np.float64], Jd: npt.NDArray[np.float64], v: npt.NDArray[np.float64], u: npt.NDArray[np.float64]
-) -> float:
+def spectral_radius(y: npt.NDArray[np.float64], ws: Workspace) -> float:
     """Modulus of W's dominant eigenvalue (1/s) by power iteration: the geometric mean growth over
     the last 8 of 24 products, which averages out the rotation of a complex pair."""
+    Jd = ws.Jd
+    v = ws.work[_YT]
+    u = ws.work[_F]
     for i in range(NY):
         v[i] = 1.0 + 0.1 * i  # not orthogonal to anything in particular
     log_growth = 0.0
@@ -397,50 +381,40 @@ def w_step(
     f0: npt.NDArray[np.float64],
     ynew: npt.NDArray[np.float64],
     err: npt.NDArray[np.float64],
-    work: npt.NDArray[np.float64],
-    GT: npt.NDArray[np.float64],
-    A: npt.NDArray[np.float64],
-    X: npt.NDArray[np.float64],
-    P: npt.NDArray[np.float64],
-    st: npt.NDArray[np.float64],
-    t_stage: float,
-    packed: float,
-    rho_table: npt.NDArray[np.float64],
-    rho_base_m: float,
-    rho_inv_step: float,
-    W: npt.NDArray[np.float64],
+    ws: Workspace,
+    phase: Phase,
 ) -> bool:
     """One ROS34PW2 step from (t, y) with f0 = f(t, y), factorised for h: ynew = y(t + h), err the
     error estimate (main minus embedded). False if an evaluation failed."""
+    work = ws.work
     f = work[_F]
     yt = work[_YT]
     u1 = work[_U1]
     u2 = work[_U2]
     u3 = work[_U3]
     u4 = work[_U4]
-    zs = work[_Z, :ND]
     inv_h = 1.0 / h
     for i in range(NY):
         u1[i] = f0[i]
-    solve(h, GT, A, X, u1, zs)
+    solve(h, ws, u1)
     for i in range(NY):
         yt[i] = y[i] + _A21 * u1[i]
-    ok = rhs(t + _T2 * h, yt, P, st, t_stage, packed, rho_table, rho_base_m, rho_inv_step, W, f)
+    ok = rhs(t + _T2 * h, yt, phase, f)
     for i in range(NY):
         u2[i] = f[i] + _C21 * inv_h * u1[i]
-    solve(h, GT, A, X, u2, zs)
+    solve(h, ws, u2)
     for i in range(NY):
         yt[i] = y[i] + _A31 * u1[i] + _A32 * u2[i]
-    ok &= rhs(t + _T3 * h, yt, P, st, t_stage, packed, rho_table, rho_base_m, rho_inv_step, W, f)
+    ok &= rhs(t + _T3 * h, yt, phase, f)
     for i in range(NY):
         u3[i] = f[i] + inv_h * (_C31 * u1[i] + _C32 * u2[i])
-    solve(h, GT, A, X, u3, zs)
+    solve(h, ws, u3)
     for i in range(NY):
         yt[i] = y[i] + _A41 * u1[i] + _A42 * u2[i] + _A43 * u3[i]
-    ok &= rhs(t + _T4 * h, yt, P, st, t_stage, packed, rho_table, rho_base_m, rho_inv_step, W, f)
+    ok &= rhs(t + _T4 * h, yt, phase, f)
     for i in range(NY):
         u4[i] = f[i] + inv_h * (_C41 * u1[i] + _C42 * u2[i] + _C43 * u3[i])
-    solve(h, GT, A, X, u4, zs)
+    solve(h, ws, u4)
     for i in range(NY):
         ynew[i] = y[i] + _M1 * u1[i] + _M2 * u2[i] + _M3 * u3[i] + _M4 * u4[i]
         err[i] = _E1 * u1[i] + _E2 * u2[i] + _E3 * u3[i] + _E4 * u4[i]

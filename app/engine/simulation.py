@@ -38,6 +38,7 @@ from app.engine.integrate import (
     X_VEAST,
     X_VNORTH,
     X_VUP,
+    Batch,
     integrate_batch,
     integrate_one,
     integrate_serial,
@@ -273,34 +274,28 @@ def check_altitudes(
     return alts
 
 
+def _batch(
+    inputs: CoreInputs, levels: FloatArray, start: tuple[FloatArray, FloatArray, npt.NDArray[np.int64], FloatArray]
+) -> Batch:
+    rho = inputs.density
+    wind = (inputs.wind_altitude_m, inputs.wind_east_mps, inputs.wind_north_mps)
+    return Batch(
+        *start, inputs.params, inputs.stages, rho.density_kg_m3, rho.base_altitude_m, 1.0 / rho.step_m, *wind, levels
+    )
+
+
 def _integrate(
     inputs: CoreInputs, levels: FloatArray, start: tuple[FloatArray, FloatArray, npt.NDArray[np.int64], FloatArray]
 ) -> tuple[FloatArray, npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
-    Y0, T0, K0, TS0 = start
-    rho = inputs.density
     # One row gains nothing from the thread pool but its wake-up.
-    serial = Y0.shape[0] == 1 or numba.get_num_threads() == 1
+    serial = start[0].shape[0] == 1 or numba.get_num_threads() == 1
     run = integrate_serial if serial else integrate_batch
     # Rows one at a time, not one block per thread: a descent costs milliseconds, and a thread that is
     # held up (another process on its core, a long descent) must not leave the others waiting. Set
     # here: inside the compiled function it would stop numba caching it.
     previous = numba.set_parallel_chunksize(1)
     try:
-        return run(
-            Y0,
-            T0,
-            K0,
-            TS0,
-            inputs.params,
-            inputs.stages,
-            rho.density_kg_m3,
-            rho.base_altitude_m,
-            1.0 / rho.step_m,
-            inputs.wind_altitude_m,
-            inputs.wind_east_mps,
-            inputs.wind_north_mps,
-            levels,
-        )
+        return run(_batch(inputs, levels, start))
     finally:
         numba.set_parallel_chunksize(previous)
 
@@ -383,28 +378,12 @@ def simulate(case: Case, u: npt.ArrayLike | None = None, *, start: StartState | 
     if Uarr.shape[0] != 1:
         raise CaseError("u", "simulate takes one deviation vector; use simulate_batch for many")
     inputs = core_inputs(case, Uarr)
-    Y0, T0, K0, TS0 = _start_rows(case, inputs, start)
+    rows0 = _start_rows(case, inputs, start)
     levels = np.array([case.ground_altitude_m])
     crossings = np.full((1, NX), np.nan)
     history = np.empty((_HISTORY_ROWS, NH))
-    rho = inputs.density
     status, steps, calls, rows = integrate_one(
-        Y0[0],
-        float(T0[0]),
-        int(K0[0]),
-        float(TS0[0]),
-        inputs.params[0],
-        inputs.stages[0],
-        rho.density_kg_m3,
-        rho.base_altitude_m,
-        1.0 / rho.step_m,
-        inputs.wind_altitude_m,
-        inputs.wind_east_mps,
-        inputs.wind_north_mps,
-        levels,
-        crossings,
-        history,
-        np.zeros(NC, dtype=np.int64),
+        _batch(inputs, levels, rows0), 0, crossings, history, np.zeros(NC, dtype=np.int64)
     )
     hist = history[:rows].copy()
     state = hist[:, H_STATE : H_STATE + NY]
@@ -441,5 +420,5 @@ def simulate(case: Case, u: npt.ArrayLike | None = None, *, start: StartState | 
         steps=int(steps),
         rhs_evaluations=int(calls),
         landing=landing,
-        start_stage_time_s=float(TS0[0]),
+        start_stage_time_s=float(rows0[3][0]),
     )
