@@ -274,34 +274,48 @@ def _record(
     history[row, H_STATE:] = y
 
 
+Outputs = tuple[
+    npt.NDArray[np.float64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]
+]
+
+
 @njit
-def integrate_one(
-    batch: Batch,
-    row: int,
-    crossings: npt.NDArray[np.float64],
-    history: npt.NDArray[np.float64],
-    counters: npt.NDArray[np.int64],
-) -> tuple[int, int, int, int]:
-    """Integrate one descent of a batch.
+def outputs(batch: Batch) -> Outputs:
+    """The batch's output arrays: crossings (N, L, NX) NaN where not crossed, status (N,), accepted
+    steps (N,), rhs calls (N,), work counters (N, NC)."""
+    n = batch.y0.shape[0]
+    return (
+        np.full((n, batch.levels_m.size, NX), np.nan),
+        np.zeros(n, dtype=np.int64),
+        np.zeros(n, dtype=np.int64),
+        np.zeros(n, dtype=np.int64),
+        np.zeros((n, NC), dtype=np.int64),
+    )
 
-    Parameters
-    ----------
-    batch : the descents (`Batch`).
-    row : the descent's row in the batch.
-    crossings : output (L, NX), pre-filled with NaN by the caller.
-    history : output (n_rows, NH) of accepted steps; pass a (0, NH) array to record nothing.
-    counters : output (NC,) work counters (`C_*`), added to.
 
-    Returns
-    -------
-    status, accepted steps, right-hand-side evaluations, history rows written.
-    """
+@njit
+def integrate_one(batch: Batch, row: int, out: Outputs, history: npt.NDArray[np.float64]) -> int:
+    """Integrate one descent of a batch into its row of `out` (`outputs`: crossings, pre-filled with
+    NaN, status, accepted steps, right-hand-side evaluations, work counters added to); history gets
+    one row (NH) per accepted step, up to its length (pass a (0, NH) array to record nothing).
+    Returns the history rows written."""
+    status, steps, calls = out[1:4]
+    status[row], steps[row], calls[row], n_hist = _fly(batch, row, out, history)
+    return n_hist
+
+
+@njit
+def _fly(batch: Batch, row: int, out: Outputs, history: npt.NDArray[np.float64]) -> tuple[int, int, int, int]:
+    """`integrate_one` but for the status, accepted steps, right-hand-side evaluations and history
+    rows written, which it returns."""
+    crossings = out[0][row]
+    counters = out[4][row]
     P = batch.params[row]
     stages = batch.stages[row]
     levels_m = batch.levels_m
     y = batch.y0[row].copy()
     w = np.empty((_NWORK, NY))
-    ws = workspace()
+    ws = workspace(w[_K1], w[_YNEW], w[_ERR])
     air = _air(batch, P)
     k1 = w[_K1]
 
@@ -391,7 +405,7 @@ def integrate_one(
             if rejected_last and not jac_fresh:
                 jac_age = _JAC_EVERY  # a stale Jacobian may be why: take a new one
             if jac_age >= _JAC_EVERY:
-                if not dynamic_jacobian(t, y, k1, phase, ws):
+                if not dynamic_jacobian(t, y, phase, ws):
                     return STATUS_SINGULAR, n_steps, n_rhs, n_hist
                 n_rhs += NY - 2
                 counters[C_JACOBIANS] += 1
@@ -408,7 +422,7 @@ def integrate_one(
                     trial_every = min(2 * trial_every, _TRIAL_MAX)
                     continue
                 h_lu = h
-            ok = w_step(t, h, y, k1, w[_YNEW], w[_ERR], ws, phase)
+            ok = w_step(t, h, y, ws, phase)
             n_rhs += 3
         else:
             ok = _dopri5_step(t, h, y, w, phase)
@@ -573,46 +587,20 @@ def _drag_area_phase(stage: npt.NDArray[np.float64], since_trigger_s: float) -> 
     return math.inf, True
 
 
-_Outputs = tuple[
-    npt.NDArray[np.float64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]
-]
-
-
-@njit
-def _outputs(batch: Batch) -> _Outputs:
-    """The batch's output arrays: crossings (N, L, NX) NaN where not crossed, status (N,), accepted
-    steps (N,), rhs calls (N,), work counters (N, NC)."""
-    n = batch.y0.shape[0]
-    return (
-        np.full((n, batch.levels_m.size, NX), np.nan),
-        np.zeros(n, dtype=np.int64),
-        np.zeros(n, dtype=np.int64),
-        np.zeros(n, dtype=np.int64),
-        np.zeros((n, NC), dtype=np.int64),
-    )
-
-
-@njit
-def _run_row(batch: Batch, i: int, out: _Outputs) -> None:
-    crossings, status, steps, calls, counters = out
-    hist = np.empty((0, NH))
-    status[i], steps[i], calls[i], _ = integrate_one(batch, i, crossings[i], hist, counters[i])
-
-
 @njit(parallel=True)
-def integrate_batch(batch: Batch) -> _Outputs:
+def integrate_batch(batch: Batch) -> Outputs:
     """Integrate N descents in parallel (call it with `numba.set_parallel_chunksize(1)`: rows one at a
-    time, see `simulation._integrate`); returns `_outputs`' arrays, filled."""
-    out = _outputs(batch)
+    time, see `simulation._integrate`); returns `outputs`' arrays, filled."""
+    out = outputs(batch)
     for i in nb.prange(batch.y0.shape[0]):
-        _run_row(batch, i, out)
+        integrate_one(batch, i, out, np.empty((0, NH)))
     return out
 
 
 @njit
-def integrate_serial(batch: Batch) -> _Outputs:
+def integrate_serial(batch: Batch) -> Outputs:
     """`integrate_batch` on the calling thread (no thread-pool wake-up): for one or two rows."""
-    out = _outputs(batch)
+    out = outputs(batch)
     for i in range(batch.y0.shape[0]):
-        _run_row(batch, i, out)
+        integrate_one(batch, i, out, np.empty((0, NH)))
     return out

@@ -110,11 +110,14 @@ class Workspace(NamedTuple):
     A: npt.NDArray[np.float64]  # per body the quaternion block (d I - S)^-1 (2, 4, 4)
     X: npt.NDArray[np.float64]  # per body (1/2) Xi(q) (2, 4, 3)
     work: npt.NDArray[np.float64]  # the stage work rows (NWORK, NY), also scratch between steps
+    f0: npt.NDArray[np.float64]  # (NY,) f(t, y) at the step's start, from the caller
+    ynew: npt.NDArray[np.float64]  # (NY,) output: the step's result
+    err: npt.NDArray[np.float64]  # (NY,) output: its error estimate (main minus embedded solution)
 
 
 @njit
-def workspace() -> Workspace:
-    """A zeroed `Workspace`."""
+def workspace(f0: npt.NDArray[np.float64], ynew: npt.NDArray[np.float64], err: npt.NDArray[np.float64]) -> Workspace:
+    """A zeroed `Workspace` around the caller's rows f0, ynew and err (the integrator's own)."""
     return Workspace(
         np.zeros((ND, NY)),
         np.zeros((NY - 2, ND)),
@@ -123,6 +126,9 @@ def workspace() -> Workspace:
         np.zeros((2, 4, 4)),
         np.zeros((2, 4, 3)),
         np.zeros((NWORK, NY)),
+        f0,
+        ynew,
+        err,
     )
 
 
@@ -181,12 +187,12 @@ def lu_solve(LU: npt.NDArray[np.float64], piv: npt.NDArray[np.int64], b: npt.NDA
 
 
 @njit
-def dynamic_jacobian(
-    t: float, y: npt.NDArray[np.float64], f0: npt.NDArray[np.float64], phase: Phase, ws: Workspace
-) -> bool:
-    """Forward differences of the dynamic rows of df/dy into ws.Jd (ND, NY); False if an evaluation
-    failed. Columns 0 and 1 stay zero: the motion does not depend on the horizontal position."""
+def dynamic_jacobian(t: float, y: npt.NDArray[np.float64], phase: Phase, ws: Workspace) -> bool:
+    """Forward differences (from ws.f0 = f(t, y)) of the dynamic rows of df/dy into ws.Jd (ND, NY);
+    False if an evaluation failed. Columns 0 and 1 stay zero: the motion does not depend on the
+    horizontal position."""
     Jd = ws.Jd
+    f0 = ws.f0
     ytmp = ws.work[_YT]
     ftmp = ws.work[_F]
     for i in range(NY):
@@ -217,7 +223,7 @@ def factorise(h: float, y: npt.NDArray[np.float64], ws: Workspace) -> bool:
     rate columns. z is then one product, z = G r[2:], with G = M^-1 [J_alt / d, E_dyn, J_q A]
     arranged by state index: G^T is stored, so the solve runs along contiguous rows.
     """
-    Jd, GT, LU, piv, A, X, work = ws
+    Jd, GT, LU, piv, A, X, work = ws[:7]
     zs = work[_Z, :ND]
     d = 1.0 / (h * GAMMA)
     for b in range(2):
@@ -374,18 +380,12 @@ def spectral_radius(y: npt.NDArray[np.float64], ws: Workspace) -> float:
 
 
 @njit
-def w_step(
-    t: float,
-    h: float,
-    y: npt.NDArray[np.float64],
-    f0: npt.NDArray[np.float64],
-    ynew: npt.NDArray[np.float64],
-    err: npt.NDArray[np.float64],
-    ws: Workspace,
-    phase: Phase,
-) -> bool:
-    """One ROS34PW2 step from (t, y) with f0 = f(t, y), factorised for h: ynew = y(t + h), err the
-    error estimate (main minus embedded). False if an evaluation failed."""
+def w_step(t: float, h: float, y: npt.NDArray[np.float64], ws: Workspace, phase: Phase) -> bool:
+    """One ROS34PW2 step from (t, y) with ws.f0 = f(t, y), factorised for h: ws.ynew = y(t + h),
+    ws.err the error estimate (main minus embedded). False if an evaluation failed."""
+    f0 = ws.f0
+    ynew = ws.ynew
+    err = ws.err
     work = ws.work
     f = work[_F]
     yt = work[_YT]

@@ -27,9 +27,7 @@ from app.engine.integrate import (
     H_STAGE,
     H_STATE,
     H_TIME,
-    NC,
     NH,
-    NX,
     STATUS_LANDED,
     STATUS_NAMES,
     X_EAST,
@@ -39,9 +37,11 @@ from app.engine.integrate import (
     X_VNORTH,
     X_VUP,
     Batch,
+    Outputs,
     integrate_batch,
     integrate_one,
     integrate_serial,
+    outputs,
 )
 from app.engine.uncertainty import CoreInputs, core_inputs, deviation_matrix
 
@@ -286,7 +286,7 @@ def _batch(
 
 def _integrate(
     inputs: CoreInputs, levels: FloatArray, start: tuple[FloatArray, FloatArray, npt.NDArray[np.int64], FloatArray]
-) -> tuple[FloatArray, npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+) -> Outputs:
     # One row gains nothing from the thread pool but its wake-up.
     serial = start[0].shape[0] == 1 or numba.get_num_threads() == 1
     run = integrate_serial if serial else integrate_batch
@@ -328,7 +328,7 @@ def simulate_batch(
     A row whose run diverged or met a singular mass matrix is `failed`, never a landing.
     """
     inputs, levels, rows = prepare_batch(case, U, altitudes_m, start)
-    return batch_result(levels, *_integrate(inputs, levels, rows))
+    return batch_result(levels, _integrate(inputs, levels, rows))
 
 
 def prepare_batch(
@@ -342,15 +342,9 @@ def prepare_batch(
     return inputs, levels, _start_rows(case, inputs, start)
 
 
-def batch_result(
-    levels: FloatArray,
-    crossings: FloatArray,
-    status: npt.NDArray[np.int64],
-    steps: npt.NDArray[np.int64],
-    calls: npt.NDArray[np.int64],
-    counters: npt.NDArray[np.int64],
-) -> BatchResult:
+def batch_result(levels: FloatArray, out: Outputs) -> BatchResult:
     """The integrator's output arrays as a `BatchResult` (views, no copies)."""
+    crossings, status, steps, calls, _ = out
     return BatchResult(
         altitudes_m=levels,
         east_m=crossings[:, :, X_EAST],
@@ -380,11 +374,12 @@ def simulate(case: Case, u: npt.ArrayLike | None = None, *, start: StartState | 
     inputs = core_inputs(case, Uarr)
     rows0 = _start_rows(case, inputs, start)
     levels = np.array([case.ground_altitude_m])
-    crossings = np.full((1, NX), np.nan)
     history = np.empty((_HISTORY_ROWS, NH))
-    status, steps, calls, rows = integrate_one(
-        _batch(inputs, levels, rows0), 0, crossings, history, np.zeros(NC, dtype=np.int64)
-    )
+    batch = _batch(inputs, levels, rows0)
+    out = outputs(batch)
+    rows = integrate_one(batch, 0, out, history)
+    crossings = out[0][0]
+    status, steps, calls = (int(a[0]) for a in out[1:4])
     hist = history[:rows].copy()
     state = hist[:, H_STATE : H_STATE + NY]
     lc = float(inputs.params[0, P_CAPSULE_CG_M])
@@ -417,8 +412,8 @@ def simulate(case: Case, u: npt.ArrayLike | None = None, *, start: StartState | 
         lon_deg=np.asarray(lon),
         lat_deg=np.asarray(lat),
         status=STATUS_NAMES[status],
-        steps=int(steps),
-        rhs_evaluations=int(calls),
+        steps=steps,
+        rhs_evaluations=calls,
         landing=landing,
         start_stage_time_s=float(rows0[3][0]),
     )
