@@ -81,14 +81,11 @@ def _child(args: argparse.Namespace) -> None:
             warm = [a[:1] if i < 3 else a for i, a in enumerate(call)]
         else:
             from app.engine.integrate import integrate_serial as integrate
-            from app.engine.simulation import _start_rows
+            from app.engine.simulation import _batch, _start_rows
 
-            inp = inputs
-            Y0, T0, K0, TS0 = _start_rows(None, inp, None)
-            rho = inp.density
-            call = [Y0, T0, K0, TS0, inp.params, inp.stages, rho.density_kg_m3, rho.base_altitude_m,
-                    1.0 / rho.step_m, inp.wind_altitude_m, inp.wind_east_mps, inp.wind_north_mps, levels]  # fmt: skip
-            warm = [a[:1] if i < 6 else a for i, a in enumerate(call)]
+            batch = _batch(inputs, levels, _start_rows(None, inputs, None))
+            call = [batch]
+            warm = [batch._replace(**{f: getattr(batch, f)[:1] for f in batch._fields[:6]})]
         integrate(*warm)  # compile or load the cache outside the counted region
         region.region_start()
         out = integrate(*call)

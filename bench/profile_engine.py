@@ -78,7 +78,7 @@ def profile_current(n: int) -> dict[str, Any]:
     from app.engine import load_case
     from app.engine import rosenbrock as ros
     from app.engine.atmosphere import table_density_kg_m3
-    from app.engine.dynamics import rhs, solve_hinge_system
+    from app.engine.dynamics import Air, Phase, rhs, solve_hinge_system
     from app.engine.integrate import (
         C_CROSSINGS,
         C_EXPLICIT_STEPS,
@@ -89,7 +89,7 @@ def profile_current(n: int) -> dict[str, Any]:
         C_W_STEPS,
         integrate_serial,
     )
-    from app.engine.simulation import _start_rows
+    from app.engine.simulation import _batch, _start_rows
     from app.engine.uncertainty import core_inputs
     from app.engine.wind import NW, fill_wind_table, table_wind
 
@@ -101,14 +101,15 @@ def profile_current(n: int) -> dict[str, Any]:
     fill_wind_table(inputs.wind_altitude_m, inputs.wind_east_mps, inputs.wind_north_mps, 0.0, 1.0, W)
     P = inputs.params[0]
     st = inputs.stages[0, 1]
+    phase = Phase(P, st, 20.0, 0.0, Air(*args, W))
     y = _state_at(case, 300.0)
 
     @nb.njit
-    def loop_rhs(k: int, y: Any, P: Any, st: Any, rt: Any, rb: float, ri: float, W: Any, out: Any) -> float:
+    def loop_rhs(k: int, y: Any, phase: Any, out: Any) -> float:
         acc = 0.0
         for _ in range(k):
             y[2] += 1e-9
-            rhs(300.0, y, P, st, 20.0, 0.0, rt, rb, ri, W, out)
+            rhs(300.0, y, phase, out)
             acc += out[5]
         return acc
 
@@ -133,41 +134,37 @@ def profile_current(n: int) -> dict[str, Any]:
 
     out20 = np.empty(20)
     unit = {
-        "rhs": _best_ns(lambda k: loop_rhs(k, y.copy(), P, st, *args, W, out20), 40_000),
+        "rhs": _best_ns(lambda k: loop_rhs(k, y.copy(), phase, out20), 40_000),
         "air_data_pair": _best_ns(lambda k: loop_air(k, 3000.0, *args, W), 200_000),
         "hinge_solve": _best_ns(loop_hinge, 200_000),
     }
-    Jd, GT, LU, piv, A, X, work = ros.workspace()
-    f0 = np.empty(20)
-    rhs(300.0, y, P, st, 20.0, 0.0, *args, W, f0)
-    ros.dynamic_jacobian(300.0, y, f0, P, st, 20.0, 0.0, *args, W, Jd, work[0], work[1])
-    zs = np.empty(ros.ND)
+    ws = ros.workspace(np.empty(20), np.empty(20), np.empty(20))
+    rhs(300.0, y, phase, ws.f0)
+    ros.dynamic_jacobian(300.0, y, phase, ws)
 
     @nb.njit
-    def loop_fact(k: int, y: Any, Jd: Any, GT: Any, LU: Any, piv: Any, A: Any, X: Any, zs: Any) -> float:
+    def loop_fact(k: int, y: Any, ws: Any) -> float:
         for i in range(k):
-            ros.factorise(1.0 + 1e-9 * i, y, Jd, GT, LU, piv, A, X, zs)
-        return GT[0, 0]
+            ros.factorise(1.0 + 1e-9 * i, y, ws)
+        return ws.GT[0, 0]
 
     @nb.njit
-    def loop_solve(k: int, GT: Any, A: Any, X: Any, u: Any, zs: Any) -> float:
+    def loop_solve(k: int, ws: Any, u: Any) -> float:
         for _ in range(k):
             u[3] += 1e-9
-            ros.solve(1.0, GT, A, X, u, zs)
+            ros.solve(1.0, ws, u)
         return u[0]
 
-    unit["w_factorise"] = _best_ns(lambda k: loop_fact(k, y, Jd, GT, LU, piv, A, X, zs), 4_000)
-    unit["w_solve"] = _best_ns(lambda k: loop_solve(k, GT, A, X, np.ones(20), zs), 40_000)
+    unit["w_factorise"] = _best_ns(lambda k: loop_fact(k, y, ws), 4_000)
+    unit["w_solve"] = _best_ns(lambda k: loop_solve(k, ws, np.ones(20)), 40_000)
 
     def total_ns(levels: list[float]) -> tuple[float, Any]:
-        Y0, T0, K0, TS0 = _start_rows(case, inputs, None)
-        call = (Y0, T0, K0, TS0, inputs.params, inputs.stages, *args, inputs.wind_altitude_m,
-                inputs.wind_east_mps, inputs.wind_north_mps, np.array(levels))  # fmt: skip
-        integrate_serial(*call)
+        batch = _batch(inputs, np.array(levels), _start_rows(case, inputs, None))
+        integrate_serial(batch)
         best = float("inf")
         for _ in range(7):
             t0 = time.perf_counter()
-            res = integrate_serial(*call)
+            res = integrate_serial(batch)
             best = min(best, time.perf_counter() - t0)
         return best / n * 1e9, res
 

@@ -33,7 +33,7 @@ import json, math, os, sys, time
 import numpy as np
 from scipy.integrate import solve_ivp
 from app.engine import load_case
-from app.engine.dynamics import capsule_com, rhs
+from app.engine.dynamics import Air, Phase, capsule_com, rhs
 from app.engine.uncertainty import core_inputs
 from app.engine.wind import NW, fill_wind_table
 
@@ -42,6 +42,7 @@ inp = core_inputs(case)
 y = inp.y0[0].copy(); P = inp.params[0]; stages = inp.stages[0]; rho = inp.density
 W = np.empty((NW, inp.wind_altitude_m.size))
 fill_wind_table(inp.wind_altitude_m, inp.wind_east_mps, inp.wind_north_mps, 0.0, 1.0, W)
+air = Air(rho.density_kg_m3, rho.base_altitude_m, 1.0 / rho.step_m, W)
 lc = case.capsule.cg_from_hinge_m
 calls = 0
 
@@ -49,8 +50,7 @@ def f(t, yy, k, t_stage):
     global calls
     calls += 1
     dy = np.empty(20)
-    rhs(t, yy, P, stages[k], t_stage, stages[k][13], rho.density_kg_m3, rho.base_altitude_m, 1.0 / rho.step_m,
-        W, dy)
+    rhs(t, yy, Phase(P, stages[k], t_stage, stages[k][13], air), dy)
     return dy
 
 def ground(t, yy, k, t_stage):
@@ -126,7 +126,7 @@ def _fixed_cost_us(case: Any, U: np.ndarray, rows: int, reps: int = 200) -> dict
     idle.params[:, P_MAX_TIME_S] = 0.0  # every row stops before its first step
     out = _integrate(idle, levels, start)
     call = _best(lambda: _integrate(idle, levels, start), reps)
-    result = _best(lambda: batch_result(levels, *out), reps)
+    result = _best(lambda: batch_result(levels, out), reps)
     return {"per_call_us": (prep + call + result) * 1e6, "preparation_us": prep * 1e6, "call_us": call * 1e6}
 
 

@@ -492,14 +492,11 @@ def _quat_rate(
 
 
 @njit
-def mechanical_energy_j(
-    y: npt.NDArray[np.float64],
-    P: npt.NDArray[np.float64],
-    stage: npt.NDArray[np.float64],
-    drag_area_m2: float,
-    packed_mass_kg: float,
-) -> float:
-    """Kinetic plus potential energy (J) of both rigid bodies (no fluid energy), for invariance checks."""
+def mechanical_energy_j(t: float, y: npt.NDArray[np.float64], phase: Phase) -> float:
+    """Kinetic plus potential energy (J) of both rigid bodies (no fluid energy) at time t, for
+    invariance checks (the canopy's size from its drag-area ramp at t)."""
+    P, stage, t_stage, packed_mass_kg, _ = phase
+    drag_area_m2 = stage_drag_area_m2(stage, t - t_stage)
     Cc = np.empty((3, 3))
     Cp = np.empty((3, 3))
     quat_to_dcm(y[6:10], Cc)

@@ -201,15 +201,7 @@ def _error_norm(w: npt.NDArray[np.float64], y: npt.NDArray[np.float64], rtol: fl
 def _dopri5_step(t: float, h: float, y: npt.NDArray[np.float64], w: npt.NDArray[np.float64], phase: Phase) -> bool:
     """One Dormand-Prince step from (t, y) with w[_K1] = f(t, y): w[_YNEW] = y(t + h), w[_K7] its
     derivative, w[_ERR] the error estimate. False if an evaluation failed."""
-    k1 = w[_K1]
-    k2 = w[_K2]
-    k3 = w[_K3]
-    k4 = w[_K4]
-    k5 = w[_K5]
-    k6 = w[_K6]
-    k7 = w[_K7]
-    yt = w[_YTMP]
-    yn = w[_YNEW]
+    k1, k2, k3, k4, k5, k6, k7, yt, yn = w[_K1 : _YNEW + 1]
     for i in range(NY):
         yt[i] = y[i] + h * _A21 * k1[i]
     ok = rhs(t + _C2 * h, yt, phase, k2)
@@ -321,12 +313,8 @@ def _fly(batch: Batch, row: int, out: Outputs, history: npt.NDArray[np.float64])
 
     n_stages = stages.shape[0]
     n_levels = levels_m.size
-    rtol = P[P_RTOL]
-    atol_m = P[P_ATOL_M]
-    max_step = P[P_MAX_STEP_S]
-    t_max = P[P_MAX_TIME_S]
-    ground = P[P_GROUND_M]
-    lc = P[P_CAPSULE_CG_M]
+    rtol, atol_m, max_step = P[P_RTOL], P[P_ATOL_M], P[P_MAX_STEP_S]
+    t_max, ground, lc = P[P_MAX_TIME_S], P[P_GROUND_M], P[P_CAPSULE_CG_M]
     for i in range(NY):
         w[_SCALE, i] = atol_m if i < 6 else atol_m * 0.1
 

@@ -386,13 +386,7 @@ def w_step(t: float, h: float, y: npt.NDArray[np.float64], ws: Workspace, phase:
     f0 = ws.f0
     ynew = ws.ynew
     err = ws.err
-    work = ws.work
-    f = work[_F]
-    yt = work[_YT]
-    u1 = work[_U1]
-    u2 = work[_U2]
-    u3 = work[_U3]
-    u4 = work[_U4]
+    u1, u2, u3, u4, yt, f = ws.work[_U1 : _F + 1]
     inv_h = 1.0 / h
     for i in range(NY):
         u1[i] = f0[i]

@@ -28,6 +28,8 @@ from app.engine.dynamics import (
     S_CANOPY_MASS_KG,
     S_PACKED_MASS_KG,
     S_RISER_M,
+    Air,
+    Phase,
     quat_to_dcm,
     rhs,
 )
@@ -37,6 +39,7 @@ from app.engine.integrate import (
     STATUS_DIVERGED,
     STATUS_LANDED,
     STATUS_SINGULAR,
+    Batch,
     integrate_batch,
     integrate_serial,
 )
@@ -50,10 +53,10 @@ def _random_unit_quaternion(rng: np.random.Generator) -> np.ndarray:
     return q / np.linalg.norm(q)
 
 
-def _batch_args(inputs, levels, y0=None):  # type: ignore[no-untyped-def]
+def _batch(inputs, levels, y0=None):  # type: ignore[no-untyped-def]
     n = inputs.y0.shape[0]
     rho = inputs.density
-    return (
+    return Batch(
         inputs.y0 if y0 is None else y0,
         np.zeros(n),
         np.zeros(n, dtype=np.int64),
@@ -137,11 +140,12 @@ def test_structured_w_solve_equals_a_dense_solve_of_the_whole_matrix() -> None:
                 )  # fmt: skip
         Wm[dyn, :] = Jd
         M = np.eye(NY) / (h * GAMMA) - Wm
-        _, GT, LU, piv, A, X, _ = workspace()
-        assert factorise(h, y, Jd, GT, LU, piv, A, X, np.empty(9))
+        ws = workspace(np.empty(NY), np.empty(NY), np.empty(NY))
+        ws.Jd[:] = Jd
+        assert factorise(h, y, ws)
         b = rng.normal(size=NY)
         u = b.copy()
-        solve(h, GT, A, X, u, np.empty(9))
+        solve(h, ws, u)
         np.testing.assert_allclose(u, np.linalg.solve(M, b), rtol=1e-9, atol=1e-12 * np.abs(u).max())
         v = rng.normal(size=NY)
         out = np.empty(NY)
@@ -178,8 +182,8 @@ def test_hinge_solve_obeys_newtons_second_law_for_the_whole_system() -> None:
         y[10:13] = rng.normal(size=3)
         y[17:20] = rng.normal(size=3)
         dy = np.empty(NY)
-        assert rhs(100.0, y, P, stage, 0.0, stage[S_PACKED_MASS_KG], rho.density_kg_m3, rho.base_altitude_m,
-                   1.0 / rho.step_m, W, dy)  # fmt: skip
+        air = Air(rho.density_kg_m3, rho.base_altitude_m, 1.0 / rho.step_m, W)
+        assert rhs(100.0, y, Phase(P, stage, 0.0, stage[S_PACKED_MASS_KG], air), dy)
         quat_to_dcm(y[6:10], Cc)
         quat_to_dcm(y[13:17], Cp)
 
@@ -254,8 +258,8 @@ def test_serial_and_parallel_paths_give_identical_rows() -> None:
     rng = np.random.default_rng(5)
     hw = np.array(case.half_widths)
     inp = core_inputs(case, np.clip(rng.normal(0.0, hw / 3.0, size=(3, hw.size)), -hw, hw))
-    a = integrate_batch(*_batch_args(inp, [5000.0, 1000.0]))
-    b = integrate_serial(*_batch_args(inp, [5000.0, 1000.0]))
+    a = integrate_batch(_batch(inp, [5000.0, 1000.0]))
+    b = integrate_serial(_batch(inp, [5000.0, 1000.0]))
     for x, y in zip(a, b, strict=True):
         np.testing.assert_array_equal(x, y)
 
@@ -264,7 +268,7 @@ def test_a_steady_descent_is_stepped_by_the_w_method() -> None:
     # The speed comes from here: under the open main canopy the explicit method is parked at
     # 0.35 s by stability. If the hand-over broke, the engine would still be right but slow.
     case = load_case("ce5")
-    out = integrate_serial(*_batch_args(core_inputs(case), [1000.0]))
+    out = integrate_serial(_batch(core_inputs(case), [1000.0]))
     counters = out[4][0]
     assert out[1][0] == STATUS_LANDED
     assert counters[C_W_STEPS] > 400  # of about 600 s of flight at the 1 s cap
@@ -284,9 +288,9 @@ def test_a_singular_and_a_diverging_row_fail_alone_in_a_batch() -> None:
     # Negative hinge damping pumps energy into the relative swing: it grows exponentially until
     # the capsule's rates pass 1e3 rad/s, a fraction of a second later.
     params[2, P_HINGE_DAMPING_NMS] = -5000.0
-    args = list(_batch_args(inp, [3000.0, 1000.0], Y0))  # both below the start (4.8 km)
-    args[1:5] = [T0, K0, TS0, params]
-    crossings, status, _, _, _ = integrate_batch(*args)
+    batch = _batch(inp, [3000.0, 1000.0], Y0)  # both below the start (4.8 km)
+    batch = batch._replace(t0=T0, stage0=K0, stage_time0=TS0, params=params)
+    crossings, status, _, _, _ = integrate_batch(batch)
     assert status.tolist() == [STATUS_LANDED, STATUS_SINGULAR, STATUS_DIVERGED]
     assert np.all(np.isfinite(crossings[0]))
     assert np.all(np.isnan(crossings[1:, -1]))  # neither failed row reports a landing

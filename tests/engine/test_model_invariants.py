@@ -11,9 +11,10 @@ import pytest
 
 from app.engine import Case, load_case, simulate, simulate_batch
 from app.engine.atmosphere import G0_MPS2, standard_atmosphere
-from app.engine.dynamics import NY, canopy_added_mass, mechanical_energy_j, quat_to_dcm
-from app.engine.integrate import H_STATE, H_TIME, NC, NH, NX, STATUS_LANDED, STATUS_TIMEOUT, integrate_one
+from app.engine.dynamics import NY, S_PACKED_MASS_KG, Air, Phase, canopy_added_mass, mechanical_energy_j, quat_to_dcm
+from app.engine.integrate import H_STATE, H_TIME, NH, STATUS_LANDED, STATUS_TIMEOUT, Batch, integrate_one, outputs
 from app.engine.uncertainty import added_mass_coefficient, core_inputs
+from app.engine.wind import NW
 
 
 def ce5_dict() -> dict[str, Any]:
@@ -42,30 +43,16 @@ def calm(d: dict[str, Any]) -> dict[str, Any]:
 
 def run_history(case: Case, y0: np.ndarray | None = None, rows: int = 400_000):
     inp = core_inputs(case)
-    start = inp.y0[0] if y0 is None else y0
+    start = inp.y0[:1] if y0 is None else y0[None, :]
     levels = np.array([case.ground_altitude_m])
-    crossings = np.full((1, NX), np.nan)
     hist = np.empty((rows, NH))
     rho = inp.density
-    status, _, _, n = integrate_one(
-        start,
-        0.0,
-        0,
-        0.0,
-        inp.params[0],
-        inp.stages[0],
-        rho.density_kg_m3,
-        rho.base_altitude_m,
-        1.0 / rho.step_m,
-        inp.wind_altitude_m,
-        inp.wind_east_mps,
-        inp.wind_north_mps,
-        levels,
-        crossings,
-        hist,
-        np.zeros(NC, dtype=np.int64),
-    )
-    return status, hist[:n], inp
+    wind = (inp.wind_altitude_m, inp.wind_east_mps, inp.wind_north_mps)
+    batch = Batch(start, np.zeros(1), np.zeros(1, dtype=np.int64), np.zeros(1), inp.params[:1], inp.stages[:1],
+                  rho.density_kg_m3, rho.base_altitude_m, 1.0 / rho.step_m, *wind, levels)  # fmt: skip
+    out = outputs(batch)
+    n = integrate_one(batch, 0, out, hist)
+    return out[1][0], hist[:n], inp
 
 
 def test_energy_is_conserved_without_aerodynamics_or_added_mass() -> None:
@@ -83,10 +70,11 @@ def test_energy_is_conserved_without_aerodynamics_or_added_mass() -> None:
     assert status == STATUS_TIMEOUT  # ran the full 100 s
     assert hist[-1, H_TIME] > 99.0
     stage = inp.stages[0][0]
-    cds = stage[2]
-    energies = np.array(
-        [mechanical_energy_j(row[H_STATE:], inp.params[0], stage, cds, 0.0) for row in hist if row[H_TIME] > 0.01]
-    )
+    assert stage[S_PACKED_MASS_KG] == 0.0
+    # The air is not read (no aerodynamics): any table will do.
+    air = Air(np.ones(1), 0.0, 1.0, np.zeros((NW, 1)))
+    phase = Phase(inp.params[0], stage, 0.0, 0.0, air)
+    energies = np.array([mechanical_energy_j(row[H_TIME], row[H_STATE:], phase) for row in hist if row[H_TIME] > 0.01])
     drift = np.max(np.abs(energies - energies[0])) / abs(energies[0])
     assert drift < 1e-6
     # The tumbling is real: the parachute axis turns through large angles.
