@@ -9,7 +9,7 @@ from __future__ import annotations
 import re
 from html import escape
 from pathlib import Path as FsPath
-from typing import Annotated, Any
+from typing import Annotated, Any, TypedDict
 
 from fastapi import APIRouter, Depends, HTTPException, Query, Request
 from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
@@ -47,15 +47,27 @@ def static_file(path: str) -> FileResponse:
     return FileResponse(target, headers={"Cache-Control": "no-cache"})
 
 
+_FAVICON = "/web/vendor/swagger-ui/favicon-32x32.png"
+
+
+class _DocPage(TypedDict):
+    openapi_url: str
+    title: str
+
+
+def _doc_page(request: Request, what: str) -> _DocPage:
+    """What both documentation pages take: the OpenAPI document's URL and the page title."""
+    return {"openapi_url": request.app.openapi_url or "/openapi.json", "title": f"{request.app.title} - {what}"}
+
+
 @router.get("/docs", include_in_schema=False)
 def swagger_ui(request: Request) -> HTMLResponse:
     """Swagger UI of the API, from the vendored swagger-ui-dist (works offline)."""
     return get_swagger_ui_html(
-        openapi_url=request.app.openapi_url or "/openapi.json",
-        title=f"{request.app.title} - API",
+        **_doc_page(request, "API"),
         swagger_js_url="/web/vendor/swagger-ui/swagger-ui-bundle.js",
         swagger_css_url="/web/vendor/swagger-ui/swagger-ui.css",
-        swagger_favicon_url="/web/vendor/swagger-ui/favicon-32x32.png",
+        swagger_favicon_url=_FAVICON,
         # The validator badge would send the document to an outside validator service.
         swagger_ui_parameters={"validatorUrl": None},
     )
@@ -65,10 +77,9 @@ def swagger_ui(request: Request) -> HTMLResponse:
 def redoc(request: Request) -> HTMLResponse:
     """Redoc reference of the API, from the vendored redoc bundle (works offline, no web fonts)."""
     return get_redoc_html(
-        openapi_url=request.app.openapi_url or "/openapi.json",
-        title=f"{request.app.title} - API reference",
+        **_doc_page(request, "API reference"),
         redoc_js_url="/web/vendor/redoc/redoc.standalone.js",
-        redoc_favicon_url="/web/vendor/swagger-ui/favicon-32x32.png",
+        redoc_favicon_url=_FAVICON,
         with_google_fonts=False,
     )
 

@@ -167,19 +167,6 @@ def to_kml(collection: dict[str, Any], name: str = "reachable tube", *, extrude:
     std = palettes()["standard"]
     styles: dict[str, str] = {}
 
-    def altitude_style(prefix: str, alt: float | None, width: float, fill: float | None, dot: bool = False) -> str:
-        colour = altitude_colour(alt if alt is not None else low, low, high)
-        sid = f"{prefix}-{colour[1:]}"
-        if sid not in styles:
-            styles[sid] = _style(
-                sid,
-                kml_colour(colour),
-                width,
-                kml_colour(colour, fill) if fill is not None else None,
-                kml_colour(colour) if dot else None,
-            )
-        return sid
-
     def fixed_style(sid: str, colour: str, width: float, fill: float | None = None, dot: bool = False) -> str:
         if sid not in styles:
             styles[sid] = _style(
@@ -190,6 +177,10 @@ def to_kml(collection: dict[str, Any], name: str = "reachable tube", *, extrude:
                 kml_colour(colour) if dot else None,
             )
         return sid
+
+    def altitude_style(prefix: str, alt: float | None, width: float, fill: float | None, dot: bool = False) -> str:
+        colour = altitude_colour(alt if alt is not None else low, low, high)
+        return fixed_style(f"{prefix}-{colour[1:]}", colour, width, fill, dot)
 
     def style_of(feature: dict[str, Any]) -> str:
         props = feat.props_of(feature)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
+from collections.abc import Callable
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Header, HTTPException, Query, Request, Response
@@ -25,7 +26,7 @@ from app.schemas.jobs import (
     ResultFormat,
 )
 from app.spec import JobCreate, JobKind
-from app.store import FINAL
+from app.store import FINAL, JobRecord
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 
@@ -123,6 +124,21 @@ async def get_job(job_id: JobId, request: Request, reader: ReaderDep) -> Respons
     return Response(body, media_type="application/json")
 
 
+def _succeeded_part(
+    store: StoreDep, job_id: str, reader: ReaderDep, what: str, part: Callable[[JobRecord], dict[str, Any] | None]
+) -> tuple[JobRecord, dict[str, Any]]:
+    """The job and its `part` (named `what` in the 409): 404 if this reader may not see it, 409 if it
+    has not succeeded with that part."""
+    record = find_job(store, job_id, reader)
+    if record is None:
+        raise HTTPException(404, f"no job with id {job_id!r}")
+    value = part(record) if record.status == JobStatus.succeeded else None
+    if value is None:
+        reason = f": {record.error}" if record.error else ""
+        raise HTTPException(409, f"job {job_id} is {record.status}{reason}; it has no {what}")
+    return record, value
+
+
 @router.get(
     "/{job_id}/result",
     response_class=Response,
@@ -142,16 +158,11 @@ def get_result(
     format: Annotated[ResultFormat, Query(description="geojson (default), kml, czml or csv")] = ResultFormat.geojson,
 ) -> Response:
     """The result of a succeeded job: GeoJSON FeatureCollection by default, or ?format=kml / czml / csv."""
-    record = find_job(store, job_id, reader)
-    if record is None:
-        raise HTTPException(404, f"no job with id {job_id!r}")
-    if record.status != JobStatus.succeeded or record.result is None:
-        reason = f": {record.error}" if record.error else ""
-        raise HTTPException(409, f"job {job_id} is {record.status}{reason}; it has no result")
+    record, result = _succeeded_part(store, job_id, reader, "result", lambda r: r.result)
     filename = f"tubes-{record.kind}-{record.id}"
     if format is ResultFormat.geojson:
-        return JSONResponse(record.result, media_type=MEDIA_TYPES[format])
-    text = formats.render(record.result, format.value, filename)
+        return JSONResponse(result, media_type=MEDIA_TYPES[format])
+    text = formats.render(result, format.value, filename)
     return PlainTextResponse(
         text,
         media_type=MEDIA_TYPES[format],
@@ -175,13 +186,8 @@ def get_result(
 )
 def get_metrics(job_id: JobId, store: StoreDep, reader: ReaderDep) -> JSONResponse:
     """The summary of a succeeded job: a tube's metrics, Monte Carlo statistics, Sobol' indices."""
-    record = find_job(store, job_id, reader)
-    if record is None:
-        raise HTTPException(404, f"no job with id {job_id!r}")
-    if record.status != JobStatus.succeeded or record.summary is None:
-        reason = f": {record.error}" if record.error else ""
-        raise HTTPException(409, f"job {job_id} is {record.status}{reason}; it has no metrics")
-    return JSONResponse({"job_id": record.id, "kind": record.kind, "metrics": record.summary})
+    record, summary = _succeeded_part(store, job_id, reader, "metrics", lambda r: r.summary)
+    return JSONResponse({"job_id": record.id, "kind": record.kind, "metrics": summary})
 
 
 @router.get("/{job_id}/deliveries", responses=_404)
