@@ -386,7 +386,8 @@ def w_step(t: float, h: float, y: npt.NDArray[np.float64], ws: Workspace, phase:
     f0 = ws.f0
     ynew = ws.ynew
     err = ws.err
-    u1, u2, u3, u4, yt, f = ws.work[_U1 : _F + 1]
+    work = ws.work
+    u1, u2, u3, u4, yt, f = work[_U1], work[_U2], work[_U3], work[_U4], work[_YT], work[_F]
     inv_h = 1.0 / h
     for i in range(NY):
         u1[i] = f0[i]
