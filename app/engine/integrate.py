@@ -201,8 +201,15 @@ def _error_norm(w: npt.NDArray[np.float64], y: npt.NDArray[np.float64], rtol: fl
 def _dopri5_step(t: float, h: float, y: npt.NDArray[np.float64], w: npt.NDArray[np.float64], phase: Phase) -> bool:
     """One Dormand-Prince step from (t, y) with w[_K1] = f(t, y): w[_YNEW] = y(t + h), w[_K7] its
     derivative, w[_ERR] the error estimate. False if an evaluation failed."""
-    k1, k2, k3, k4, k5, k6, k7 = w[_K1], w[_K2], w[_K3], w[_K4], w[_K5], w[_K6], w[_K7]
-    yt, yn = w[_YTMP], w[_YNEW]
+    k1 = w[_K1]
+    k2 = w[_K2]
+    k3 = w[_K3]
+    k4 = w[_K4]
+    k5 = w[_K5]
+    k6 = w[_K6]
+    k7 = w[_K7]
+    yt = w[_YTMP]
+    yn = w[_YNEW]
     for i in range(NY):
         yt[i] = y[i] + h * _A21 * k1[i]
     ok = rhs(t + _C2 * h, yt, phase, k2)
