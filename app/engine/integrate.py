@@ -197,7 +197,7 @@ def _error_norm(w: npt.NDArray[np.float64], y: npt.NDArray[np.float64], rtol: fl
     return math.sqrt(acc / NY)
 
 
-@njit
+@njit(inline="always")
 def _dopri5_step(t: float, h: float, y: npt.NDArray[np.float64], w: npt.NDArray[np.float64], phase: Phase) -> bool:
     """One Dormand-Prince step from (t, y) with w[_K1] = f(t, y): w[_YNEW] = y(t + h), w[_K7] its
     derivative, w[_ERR] the error estimate. False if an evaluation failed."""

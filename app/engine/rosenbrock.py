@@ -379,7 +379,7 @@ def spectral_radius(y: npt.NDArray[np.float64], ws: Workspace) -> float:
     return math.exp(log_growth / 8.0)
 
 
-@njit
+@njit(inline="always")
 def w_step(t: float, h: float, y: npt.NDArray[np.float64], ws: Workspace, phase: Phase) -> bool:
     """One ROS34PW2 step from (t, y) with ws.f0 = f(t, y), factorised for h: ws.ynew = y(t + h),
     ws.err the error estimate (main minus embedded). False if an evaluation failed."""
