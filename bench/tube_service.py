@@ -9,7 +9,8 @@ population 200 and 100 generations) is run
   process per core), timed from POST /api/v1/jobs to the first poll that sees it succeeded;
 * ``redis1``: the API and one Celery worker of one pool process on Redis (numba threads = cores, as
   the service runs it), ``redis1_1core``: the same with one numba thread (one core: the baseline of
-  the scaling figure), ``redis2``: one worker of two pool processes (one thread each).
+  the scaling figure), ``redis2``: one worker of two pool processes (one thread each, as the worker
+  sets them; a step no other process shares takes every core, as in a deployment).
 
 Every service mode first runs a small warm-up tube, so that each pool process has loaded the engine,
 as a running service has; the CLI pays its start-up every time, which is part of what a user waits
@@ -262,7 +263,10 @@ def main() -> None:
                 stack = embedded(work)
             else:
                 processes = 2 if mode == "redis2" else 1
-                stack = on_redis(work, args.redis_url, processes, 1 if mode in ("redis1_1core", "redis2") else None)
+                # redis1_1core is pinned to one numba thread (the one-core baseline). redis2 is left as a
+                # deployment runs it: each pool process starts with cores / pool threads, and a step that
+                # no other process shares (a faces job, a moead plan or check) takes every core.
+                stack = on_redis(work, args.redis_url, processes, 1 if mode == "redis1_1core" else None)
             with stack as service:
                 runs[mode] = run_service(service, spec, args.timeout_s)
     reference = runs.get("cli")
