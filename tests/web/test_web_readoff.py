@@ -107,7 +107,11 @@ def test_cursor_position_in_decimal_degrees_and_degrees_minutes(
     got = [float(v) for v in re.findall(r"(\d+\.\d+)°", decimal)]
     at_lat, at_lon = latlng_at(pg, round(x), round(y))  # the mouse sits on a whole pixel
     assert got[0] == pytest.approx(at_lat, abs=1e-5) and got[1] == pytest.approx(at_lon, abs=1e-5)
-    assert got[0] == pytest.approx(lat, abs=5e-4) and got[1] == pytest.approx(lon, abs=5e-4)
+    # The landing itself, to within the pixel the mouse could sit on (half a pixel either way) at
+    # the zoom the view fitted.
+    px_lat, px_lon = (abs(a - b) for a, b in zip(latlng_at(pg, x + 1, y + 1), latlng_at(pg, x, y), strict=True))
+    assert got[0] == pytest.approx(lat, abs=max(5e-4, px_lat))
+    assert got[1] == pytest.approx(lon, abs=max(5e-4, px_lon))
     dm_lat, dm_lon = parse_dm(dm)
     assert dm_lat == pytest.approx(got[0], abs=1e-5) and dm_lon == pytest.approx(got[1], abs=1e-5)
 
@@ -156,8 +160,11 @@ def test_distance_and_bearing_tool(page: tuple[Any, PageRecord], live_server: Li
     open_job(pg, live_server, seeded.finished)
     top = max(rings(seeded.result), key=lambda f: f["properties"]["altitude_m"])
     ground = min(rings(seeded.result), key=lambda f: f["properties"]["altitude_m"])
-    a = pixel_of(pg, top["properties"]["nominal_lonlat"][1], top["properties"]["nominal_lonlat"][0])
-    b = pixel_of(pg, ground["properties"]["nominal_lonlat"][1], ground["properties"]["nominal_lonlat"][0])
+    # Whole pixels: the points the page measures between are then the ones worked out here (a click
+    # at x.5 lands on a neighbouring pixel, which turns a short bearing by tenths of a degree).
+    (lon_a, lat_a), (lon_b, lat_b) = top["properties"]["nominal_lonlat"], ground["properties"]["nominal_lonlat"]
+    a = tuple(float(round(v)) for v in pixel_of(pg, lat_a, lon_a))
+    b = tuple(float(round(v)) for v in pixel_of(pg, lat_b, lon_b))
     pg.click("#measure-button")
     assert pg.get_attribute("#measure-button", "aria-pressed") == "true"
     pg.mouse.click(*a)
@@ -168,9 +175,12 @@ def test_distance_and_bearing_tool(page: tuple[Any, PageRecord], live_server: Li
     bearing = float(re.search(r"bearing ([\d.]+)°", text).group(1))  # type: ignore[union-attr]
     la, lb = latlng_at(pg, round(a[0]), round(a[1])), latlng_at(pg, round(b[0]), round(b[1]))
     d, brg = haversine(*la, *lb)
-    assert km * 1000 == pytest.approx(d, rel=0.01)
-    assert nm * 1852 == pytest.approx(d, rel=0.01)
-    assert bearing == pytest.approx(brg, abs=0.2)
+    # A click is good to about a pixel: over a segment of n pixels that is 1/n of its length and
+    # 1/n radians of its bearing (the fitted zoom decides n; at least the tool's own rounding).
+    n_px = math.hypot(a[0] - b[0], a[1] - b[1])
+    assert km * 1000 == pytest.approx(d, rel=max(0.01, 1.5 / n_px))
+    assert nm * 1852 == pytest.approx(d, rel=max(0.01, 1.5 / n_px))
+    assert bearing == pytest.approx(brg, abs=max(0.2, math.degrees(1.5 / n_px)))
     assert pg.locator(".measure-label").count() == 1
     screenshot(pg, "readoff-measure-1440.png")
     pg.keyboard.press("Escape")

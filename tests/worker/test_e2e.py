@@ -96,7 +96,7 @@ def test_worker_killed_mid_job_is_rerun_and_completes(make_stack: Any, redis_url
     first = stack.start_worker(concurrency=1, label="doomed")
     stack.start_api()
     with stack.client() as client:
-        job_id = submit(client, "montecarlo", spec_with(ce5, n=150, seed=3, altitudes_m=[3000]))
+        job_id = submit(client, "montecarlo", spec_with(ce5, n=4000, seed=3, altitudes_m=[3000]))
         running = wait_job(client, job_id, until=("running", "succeeded", "failed"), interval_s=0.1)
         assert running.job["status"] == "running", running.job
         time.sleep(1.0)  # let it get into the simulations
