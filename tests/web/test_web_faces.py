@@ -77,6 +77,17 @@ HIT_JS = """async ([lat, lon, zoom]) => {
   const m = TubesApp.state.map, frame = () => new Promise(r => requestAnimationFrame(r));
   m.stop();
   m.setView([lat, lon], zoom, { animate: false });
+  // Until the container stays put over three frames (a phone's panel sheet may still be folding,
+  // which moves the map under Leaflet) and the renderer has drawn the new view.
+  let last = "", same = 0;
+  for (let i = 0; i < 60 && same < 3; i++) {
+    await frame();
+    const q = m.getContainer().getBoundingClientRect();
+    const key = [q.left, q.top, q.width, q.height, m.getCenter().lat, m.getZoom()].join();
+    same = key === last ? same + 1 : 0; last = key;
+  }
+  m.invalidateSize({ pan: false });
+  m.setView([lat, lon], zoom, { animate: false });
   await frame(); await frame();
   const p = m.latLngToContainerPoint([lat, lon]), r = m.getContainer().getBoundingClientRect();
   const hit = document.elementFromPoint(r.left + p.x, r.top + p.y);
