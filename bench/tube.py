@@ -129,7 +129,8 @@ def main() -> None:
     out: dict[str, Any] = {"benchmark": "tube", "case": "ce5", "machine": _machine(), "runs": []}
     runs = [r.strip() for r in args.runs.split(",") if r.strip()]
     for name in runs:
-        job: dict[str, Any] = {"seed": args.seed}
+        # The paper's method by name: a job with no method is the faces method now.
+        job: dict[str, Any] = {"seed": args.seed, "method": "moead"}
         if name == "reduced":
             job["budget"] = args.budget
         elif name != "paper":
