@@ -129,10 +129,13 @@ def main() -> None:
     out: dict[str, Any] = {"benchmark": "tube", "case": "ce5", "machine": _machine(), "runs": []}
     runs = [r.strip() for r in args.runs.split(",") if r.strip()]
     for name in runs:
-        # The paper's method by name: a job with no method is the faces method now.
+        # The paper's method by name: a job with no method is the faces method now; the paper's run
+        # is its population and generations (a moead job naming neither runs the default budget).
         job: dict[str, Any] = {"seed": args.seed, "method": "moead"}
         if name == "reduced":
             job["budget"] = args.budget
+        else:
+            job.update(population=200, generations=100)
         elif name != "paper":
             raise SystemExit(f"unknown run {name!r}")
         out["runs"].append(run(case, job, args.workers, name, args.save))
