@@ -134,9 +134,9 @@ def main() -> None:
         job: dict[str, Any] = {"seed": args.seed, "method": "moead"}
         if name == "reduced":
             job["budget"] = args.budget
-        else:
+        elif name == "paper":
             job.update(population=200, generations=100)
-        elif name != "paper":
+        else:
             raise SystemExit(f"unknown run {name!r}")
         out["runs"].append(run(case, job, args.workers, name, args.save))
     paper_areas: dict[float, float] | None = None
