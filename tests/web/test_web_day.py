@@ -98,6 +98,8 @@ def test_a_refused_file_and_a_time_without_zone_are_shown_at_their_fields(
     notes.write_text("Winds were light in the morning.\n")
     response = import_sounding(pg, notes)
     assert response.status == 422
+    # The page writes the refusal once it has read the response: wait for it, not for the request.
+    pg.wait_for_function("document.getElementById('sounding-status').textContent.includes('Not imported')")
     assert "Not imported" in pg.inner_text("#sounding-status") and "notes.txt" in pg.inner_text("#sounding-status")
     assert pg.get_attribute("#sounding-file", "aria-invalid") == "true"
     assert pg.is_hidden("#sounding-chart")

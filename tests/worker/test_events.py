@@ -33,7 +33,7 @@ def test_events_from_two_api_processes_follow_the_job_to_its_end(
     first_api = stack.start_api()
     second_api = stack.start_api()
     with stack.client() as http:
-        res = http.post("/api/v1/jobs", json={"kind": "montecarlo", "spec": {**ce5, "job": {"n": 600, "seed": 2}}})
+        res = http.post("/api/v1/jobs", json={"kind": "montecarlo", "spec": {**ce5, "job": {"n": 4000, "seed": 2}}})
         assert res.status_code == 202, res.text
         job = res.json()
         assert job["links"]["events"] == f"/api/v1/jobs/{job['id']}/events"
