@@ -224,7 +224,8 @@ def refine(
                 diam = np.where(np.isfinite(diam), diam, 0.0)
                 cell_size = np.maximum(cell_size, diam)
                 cell_near |= _cell_distance(region, p) <= np.minimum(cell_err, diam) + tolerance_m
-        lattice_len = np.abs(mesh.node_array()[seg[:, 0]] - mesh.node_array()[seg[:, 1]]).max(axis=1)
+        lattice = mesh.node_array()
+        lattice_len = np.abs(lattice[seg[:, 0]] - lattice[seg[:, 1]]).max(axis=1)
         seg_ok = seg_near & (seg_err > tolerance_m) & (lattice_len >= 2)
         cell_ok = cell_near & (cell_err > tolerance_m) & (mesh.cell_size(cells) >= 2 if cells else False)
         left = np.r_[
