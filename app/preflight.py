@@ -216,7 +216,7 @@ def _settings(
     try:
         if kind is JobKind.montecarlo:
             n = DEFAULT_MONTECARLO_N if job.n is None else job.n
-            return MonteCarloSettings(n=n, design=job.design, zones=job.zones, **values)
+            return MonteCarloSettings(n=n, design=job.design or "random", zones=job.zones, **values)
         n = DEFAULT_SOBOL_N if job.n is None else job.n
         return SensitivitySettings(n=n, second_order=job.second_order, **values)
     except ValidationError as exc:

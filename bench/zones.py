@@ -4,9 +4,17 @@ Four zones are laid around CE-5's landing cloud (a reference Monte Carlo of --re
 100,000): a square on the nominal landing, a strip east of it, a box in the cloud's tail and one
 beyond it. Then --seeds Monte Carlo runs of --n landings each (default 20 x 2,000, the tube's
 check) estimate each zone's probability with its exact 95 % Clopper-Pearson interval, exactly as a
-job reports it (``app.engine.live``, through ``live_outputs``; samples = runs that landed). The
-requirement (issue 14): the reference probability lies inside the seed's interval in at least 19
-of 20 seeds, for every zone.
+job reports it (``app.engine.live``, through ``live_outputs``; samples = runs that landed), from the
+sample a default tube job draws: its design is read from a resolved CE-5 tube (``mc_design``,
+scrambled Sobol' points for the faces method; ``--design random`` for pseudo-random points, the
+paper's and a moead tube's). The requirement (issue 14): the reference probability lies inside the
+seed's interval in at least 19 of 20 seeds, for every zone.
+
+The reference is pseudo-random whatever the seeds' design: an estimate from another method, not
+from the one under test. With Sobol' points the seeds' binomial interval is conservative: their
+estimates spread less than independent draws would (``spread_over_binomial``, the seeds' standard
+deviation over sqrt(p_ref (1 - p_ref) / n); about 1 for random points), so the exact binomial hit
+rates below, computed as if the draws were independent, are lower bounds for them.
 
 What is judged. The interval under test is the seed's: it claims to hold the true p with at least
 95 % probability. The true p is unknown; the reference estimate p_ref stands in for it. The reference
@@ -68,6 +76,8 @@ def main() -> None:
     parser.add_argument("--ref", type=int, default=100_000)
     parser.add_argument("--n", type=int, default=2000)
     parser.add_argument("--seeds", type=int, default=20)
+    parser.add_argument("--design", choices=("job", "random", "sobol"), default="job",
+                        help="the seeds' sample design (default: a default CE-5 tube job's)")  # fmt: skip
     args = parser.parse_args()
 
     from scipy.stats import binom
@@ -79,6 +89,12 @@ def main() -> None:
     from app.spec.zones import ZoneCollection
 
     case = load_case("ce5")
+    design = args.design
+    if design == "job":
+        from app.preflight import resolve
+        from app.spec import Spec
+
+        design = resolve("tube", Spec.model_validate({**case.to_dict(), "job": {}})).settings.mc_design
     ground = case.ground_altitude_m
     t0 = time.perf_counter()
     ref = run_montecarlo(case, args.ref, [ground], seed=10_000)
@@ -101,11 +117,12 @@ def main() -> None:
 
     covered = {name: 0 for name in boxes}
     widths: dict[str, list[float]] = {name: [] for name in boxes}
+    estimates: dict[str, list[float]] = {name: [] for name in boxes}
     misses: dict[str, list[dict[str, Any]]] = {name: [] for name in boxes}
     sample_counts: list[int] = []
     t0 = time.perf_counter()
     for seed in range(args.seeds):
-        mc = run_montecarlo(case, args.n, [ground], seed=seed)
+        mc = run_montecarlo(case, args.n, [ground], seed=seed, design=design)
         for z in live_outputs(mc.live_clouds(), ground, ll, zones=zones).zones:
             assert z.probability_ci is not None
             lo, hi = z.probability_ci
@@ -116,6 +133,7 @@ def main() -> None:
                 side = "reference below" if p_ref < lo else "reference above"
                 misses[z.name].append({"seed": seed, "k": z.n_inside, "ci": [lo, hi], "side": side})
             widths[z.name].append(hi - lo)
+            estimates[z.name].append(float(z.probability or 0.0))
             sample_counts.append(z.n_samples)
     runs_s = time.perf_counter() - t0
     need = int(np.ceil(0.95 * args.seeds))
@@ -136,7 +154,11 @@ def main() -> None:
         ci_ref = reference[name].probability_ci
         assert p_ref is not None and ci_ref is not None
         at_ref = hit_rate(p_ref, p_ref)
+        binomial_sd = float(np.sqrt(p_ref * (1.0 - p_ref) / n_seed))
         diagnostics[name] = {
+            "spread_over_binomial": round(float(np.std(estimates[name], ddof=1)) / binomial_sd, 3)
+            if binomial_sd > 0
+            else None,
             "hit_rate_at_reference": round(at_ref, 4),
             "hit_rate_truth_at_reference_ci": [round(hit_rate(p_ref, q), 4) for q in ci_ref],
             "pass_probability": round(float(binom.sf(need - 1, args.seeds, at_ref)), 3),
@@ -148,6 +170,8 @@ def main() -> None:
                 "case": case.name,
                 "reference_runs": args.ref,
                 "runs_per_seed": args.n,
+                "design": design,
+                "reference_design": "random",
                 "seeds": args.seeds,
                 "interval": "exact (Clopper-Pearson) 95 %",
                 "seed_sample_counts": sorted(set(sample_counts)),

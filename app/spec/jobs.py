@@ -192,8 +192,11 @@ class JobSettings(SpecModel):
         "tube: a sensitivity result whose `selected` parameters are optimised (when `parameters` is not given).",
         default=None,
     )
-    design: MontecarloDesign = described(
-        "montecarlo: pseudo-random or scrambled Sobol' sample points.", default="random"
+    design: MontecarloDesign | None = described(
+        "montecarlo, tube: the Monte Carlo sample's points, pseudo-random or scrambled Sobol'. Default random for "
+        "a montecarlo job and a moead tube (the paper's target shooting), sobol for a faces tube: its probability "
+        "regions and zone probabilities, about half the spread for the same runs (docs/live.md).",
+        default=None,
     )
     second_order: bool = described("sensitivity: also estimate S2 (2N (k + 1) + 1 runs).", default=False)
     zones: ZoneCollection | None = described(

@@ -195,3 +195,35 @@ def test_a_tube_reports_zones_whose_answer_the_exact_image_gives() -> None:
     assert all("time_earliest_s" in r["properties"] for r in rings)
     levels = sorted({f["properties"]["level"] for f in fc["features"] if f["properties"]["kind"] == "probability"})
     assert levels == [0.5, 0.95, 0.997]
+
+
+def test_a_faces_tube_samples_sobol_points_a_moead_tube_and_a_job_naming_one_keep_theirs() -> None:
+    m = linear_map()
+    base = {"altitudes_m": [5000, 0], "parameters": list("abcdef")}
+    assert TubeSettings.from_job(m, base).mc_design == "sobol"
+    assert TubeSettings.from_job(m, {**base, "population": 30, "generations": 5}).mc_design == "random"
+    assert TubeSettings.from_job(m, {**base, "design": "random"}).mc_design == "random"
+    assert TubeSettings.from_job(m, {**base, "method": "moead", "design": "sobol"}).mc_design == "sobol"
+
+
+@pytest.mark.parametrize(("design", "lowest", "highest"), [("sobol", 0.0, 0.75), ("random", 0.7, 1.35)])
+def test_the_spread_of_a_zone_probability_against_the_binomial_one(design: str, lowest: float, highest: float) -> None:
+    # The binomial interval a zone reports is conservative for Sobol' points only if their estimate
+    # spreads less than independent draws do: measured over 40 seeds on a zone across the cloud's
+    # edge (p about 0.18), against the binomial standard deviation at the seeds' mean. The random
+    # design checks the statistic itself (its ratio is 1 give or take the 40 seeds' luck, ~11 %;
+    # measured 0.80 with these seeds, and 0.49 for Sobol').
+    from app.engine.montecarlo import run_montecarlo
+
+    m = linear_map()
+    e0, n0 = m.drift_m
+    n = 1000
+    estimates = []
+    for seed in range(40):
+        land = run_montecarlo(m, n, [0.0], seed=seed, design=design).landing  # type: ignore[arg-type]
+        inside = (land.east_m > e0 + 150.0) & (np.abs(land.north_m - n0) < 400.0)
+        estimates.append(float(np.mean(inside)))
+    p = float(np.mean(estimates))
+    assert 0.1 < p < 0.9
+    ratio = float(np.std(estimates, ddof=1)) / math.sqrt(p * (1 - p) / n)
+    assert lowest <= ratio <= highest, ratio

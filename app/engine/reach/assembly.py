@@ -337,7 +337,9 @@ def _montecarlo(case: DescentModel, settings: TubeSettings, progress: Progress |
         return None
     from app.engine.montecarlo import run_montecarlo
 
-    return run_montecarlo(case, settings.mc_n, list(settings.altitudes_m), settings.mc_seed, progress)
+    return run_montecarlo(
+        case, settings.mc_n, list(settings.altitudes_m), settings.mc_seed, progress, design=settings.mc_design
+    )
 
 
 def assemble_tube(

@@ -36,6 +36,7 @@ from app.spec import (
     CaseError,
     InitialPopulation,
     JobSettings,
+    MontecarloDesign,
     Problem,
     ResolvedModel,
     TubeMethod,
@@ -150,8 +151,13 @@ def _seeds_and_check(job: JobSettings) -> tuple[int, int, int]:
     return seed, mc_n, mc_seed
 
 
-def _common_fields(job: JobSettings, parameters: tuple[str, ...], altitudes: tuple[float, ...]) -> dict[str, Any]:
-    """The settings every method resolves alike: decision vector, altitudes, seeds, check size, grid, zones."""
+def _common_fields(
+    job: JobSettings, parameters: tuple[str, ...], altitudes: tuple[float, ...], design: MontecarloDesign
+) -> dict[str, Any]:
+    """The settings every method resolves alike: decision vector, altitudes, seeds, check, grid, zones.
+
+    ``design``: the method's default design of the Monte Carlo sample, when the job names none.
+    """
     seed, mc_n, mc_seed = _seeds_and_check(job)
     return {
         "altitudes_m": altitudes,
@@ -159,6 +165,7 @@ def _common_fields(job: JobSettings, parameters: tuple[str, ...], altitudes: tup
         "seed": seed,
         "mc_n": mc_n,
         "mc_seed": mc_seed,
+        "mc_design": job.design or design,
         "n_angles": DEFAULT_N_ANGLES if job.n_angles is None else job.n_angles,
         "zones": job.zones,
     }
@@ -275,6 +282,9 @@ class TubeSettings(ResolvedModel):
         Monte Carlo samples of the comparison (0 skips it).
     mc_seed : int
         Seed of the Monte Carlo comparison, independent of the optimiser's streams.
+    mc_design : {"random", "sobol"}
+        Points of the Monte Carlo sample: pseudo-random (the paper's, and a moead tube's default) or
+        scrambled Sobol' (a faces tube's default). A stored resolution without it was random.
     n_neighbors, prob_neighbor_mating, sbx_eta, pm_eta :
         MOEA/D neighbourhood size, probability of mating within it, SBX and PM distribution indices.
     n_angles : int
@@ -300,6 +310,7 @@ class TubeSettings(ResolvedModel):
     seed: int = DEFAULT_SEED
     mc_n: int = DEFAULT_MONTECARLO_N
     mc_seed: int = 1
+    mc_design: MontecarloDesign = "random"
     n_neighbors: int = N_NEIGHBORS
     prob_neighbor_mating: float = PROB_NEIGHBOR_MATING
     sbx_eta: float = SBX_ETA
@@ -426,7 +437,7 @@ class TubeSettings(ResolvedModel):
             note = f"default {note}"
         return TubeSettings(
             method="moead",
-            **_common_fields(job, parameters, altitudes),
+            **_common_fields(job, parameters, altitudes, "random"),  # the paper's target shooting
             population=pop,
             generations=gen,
             budget=job.budget,
@@ -466,7 +477,8 @@ class TubeSettings(ResolvedModel):
             note = f"default budget {budget}"
         settings = TubeSettings(
             method="faces",
-            **_common_fields(job, parameters, altitudes),
+            # Scrambled Sobol' points: its probabilities' spread is about half the binomial one (docs/live.md).
+            **_common_fields(job, parameters, altitudes, "sobol"),
             budget=budget,
             budget_note=note,
             tolerance_m=DEFAULT_TOLERANCE_M if job.tolerance_m is None else float(job.tolerance_m),
