@@ -68,6 +68,9 @@ def celery_config(settings: Settings) -> dict[str, Any]:
         "worker_send_task_events": False,
         "task_send_sent_event": False,
         "worker_hijack_root_logger": False,
+        # A pool process loads the engine's kernels before it reports up (worker.warmup): about a
+        # second, several on a loaded machine, beyond Celery's 4 s default that would kill it.
+        "worker_proc_alive_timeout": 60.0,
     }
     if settings.embedded:
         conf["broker_transport"] = f"{__name__}:EmbeddedTransport"

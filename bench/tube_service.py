@@ -12,9 +12,12 @@ population 200 and 100 generations) is run
   the scaling figure), ``redis2``: one worker of two pool processes (one thread each, as the worker
   sets them; a step no other process shares takes every core, as in a deployment).
 
-Every service mode first runs a small warm-up tube, so that each pool process has loaded the engine,
-as a running service has; the CLI pays its start-up every time, which is part of what a user waits
-for. The runs also check that every mode drew the same rings as the CLI (same seed, same rings).
+Every service mode first runs a small warm-up tube (the API's and the store's first requests; each
+pool process has already loaded the engine's modules and kernels when it came up, worker.warmup),
+then the job ``--repeats`` times one after another (default 3): the median wall time is the mode's
+figure and ``walls_s`` lists them all. The CLI pays its start-up every time, which is part of what a
+user waits for. The runs also check that every mode drew the same rings as the CLI (same seed, same
+rings) and that the repeats drew the same rings.
 
 Ratios: ``service_over_cli`` (target <= 1.1 for embedded and redis2; also against the CLI's compute
 time alone, ``service_over_cli_compute``, its metrics.json ``wall_time_s``) and ``speedup_2_over_1``
@@ -196,6 +199,7 @@ def run_job(service: Service, spec: dict[str, Any], timeout_s: float) -> dict[st
     with httpx.Client(base_url=service.url, headers={"Authorization": f"Bearer {KEY}"}, timeout=60) as client:
         t0 = time.perf_counter()
         res = client.post("/api/v1/jobs", json={"kind": "tube", "spec": spec})
+        post_s = time.perf_counter() - t0
         if res.status_code != 202:
             raise RuntimeError(f"POST /api/v1/jobs: {res.status_code} {res.text[:2000]}")
         job_id = res.json()["id"]
@@ -212,16 +216,31 @@ def run_job(service: Service, spec: dict[str, Any], timeout_s: float) -> dict[st
         result = client.get(f"/api/v1/jobs/{job_id}/result").json()
     return {
         "wall_s": round(wall, 2),
+        "phases_s": {"post_s": round(post_s, 3), **_phases(job)},
         "simulations": job.get("simulations_used"),
         "method": (result.get("properties") or {}).get("method"),
         "rings": _rings(result),
     }
 
 
-def run_service(service: Service, spec: dict[str, Any], timeout_s: float) -> dict[str, Any]:
+def _phases(job: dict[str, Any]) -> dict[str, float]:
+    """The job's own clock (its ``timings``): queued (stored to claimed) and run (claimed to result stored).
+
+    With ``post_s`` (the POST's answer) they leave, of the wall time, what it took a poll to see the end.
+    """
+    timings = job.get("timings") or {}
+    return {k: round(float(timings[k]), 3) for k in ("queued_s", "run_s") if timings.get(k) is not None}
+
+
+def run_service(service: Service, spec: dict[str, Any], timeout_s: float, repeats: int) -> dict[str, Any]:
+    """The warm-up job, then ``repeats`` runs of the job one after another: the median run, and every wall time."""
     base = {k: v for k, v in spec.items() if k != "job"}
     run_job(service, {**base, "job": WARM_UP_JOB}, timeout_s)
-    return run_job(service, spec, timeout_s)
+    runs = sorted((run_job(service, spec, timeout_s) for _ in range(repeats)), key=lambda r: float(r["wall_s"]))
+    median = dict(runs[len(runs) // 2])
+    median["walls_s"] = [r["wall_s"] for r in runs]
+    median["same_rings_each_run"] = all(r["rings"] == runs[0]["rings"] for r in runs)
+    return median
 
 
 def main() -> None:
@@ -233,6 +252,7 @@ def main() -> None:
     parser.add_argument("--modes", default=",".join(MODES), help=f"comma-separated, of {', '.join(MODES)}")
     parser.add_argument("--redis-url", default=os.environ.get("TUBES_TEST_REDIS_URL", "redis://127.0.0.1:6379/4"))
     parser.add_argument("--timeout-s", type=float, default=6 * 3600)
+    parser.add_argument("--repeats", type=int, default=3, help="runs of the job per mode (median reported)")
     args = parser.parse_args()
     modes = [m.strip() for m in args.modes.split(",") if m.strip()]
     unknown = sorted(set(modes) - set(MODES))
@@ -268,7 +288,7 @@ def main() -> None:
                 # no other process shares (a faces job, a moead plan or check) takes every core.
                 stack = on_redis(work, args.redis_url, processes, 1 if mode == "redis1_1core" else None)
             with stack as service:
-                runs[mode] = run_service(service, spec, args.timeout_s)
+                runs[mode] = run_service(service, spec, args.timeout_s, max(1, args.repeats))
     reference = runs.get("cli")
     out: dict[str, Any] = {
         "benchmark": "tube_service",

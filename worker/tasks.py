@@ -26,6 +26,7 @@ from app.store import is_outage
 from worker import execution
 from worker.context import context, reset_context
 from worker.liveness import WorkerLiveness
+from worker.warmup import import_job_modules, load_kernels
 from worker.webhooks import WebhookSender
 
 log = logging.getLogger(__name__)
@@ -51,6 +52,8 @@ def _start_liveness(sender: Any = None, **_: Any) -> None:
     # The outbox of webhook calls is sent from here too: off the request path, and without holding
     # a pool process while a receiver is slow.
     _webhooks = WebhookSender(settings)
+    # Before the fork: every pool process inherits the imports (worker.warmup).
+    log.info("warm-up: job modules imported in %.2f s", import_job_modules())
 
 
 @worker_ready.connect
@@ -102,6 +105,8 @@ def _fresh_process(**_: Any) -> None:
     # heartbeat the sweeper is about to declare dead (and hand to another worker).
     set_parent_death_signal(signal.SIGKILL)
     reset_context(_pool_processes or current_app.conf.worker_concurrency)
+    # The kernels load per process, before the first job rather than inside it (worker.warmup).
+    log.info("warm-up: engine kernels loaded in %.2f s", load_kernels())
 
 
 @shared_task(name=TASK_RUN_JOB, bind=True)
