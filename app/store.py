@@ -13,7 +13,7 @@ import logging
 import re
 import time
 import uuid
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import UTC, datetime, timedelta
@@ -408,12 +408,23 @@ def _patient(method: Any, retry_s: float) -> Any:
 class JobStore:
     """All reads and writes of job state. Methods are short transactions; no ORM objects leak out."""
 
-    def __init__(self, url: str, *, outage_retry_s: float = 0.0, pooled: bool = True) -> None:
+    def __init__(
+        self,
+        url: str,
+        *,
+        outage_retry_s: float = 0.0,
+        pooled: bool = True,
+        on_status_change: Callable[[str], None] | None = None,
+    ) -> None:
         """``outage_retry_s`` > 0: the worker's calls wait that long for a database that is down
         (with back-off) instead of failing at once. A worker has nothing else to do meanwhile, and
         a failed claim or result write would otherwise cost the job; the API answers 503 instead.
+
+        ``on_status_change(job_id)`` is called after a write that changed a job's status has been
+        committed (the worker's change notices, :mod:`app.changes`); it must not raise.
         """
         self.url = url
+        self._on_status_change = on_status_change
         self.engine = make_engine(url, pooled=pooled)
         self._sessions = sessionmaker(self.engine, expire_on_commit=False)
         self._light_by_id = select(*_LIGHT_COLUMNS).where(JobRow.id == bindparam("job_id"))
@@ -606,6 +617,8 @@ class JobStore:
             event = WEBHOOK_EVENTS.get(str(values.get("status"))) if changed else None
             if event is not None:
                 self._queue_delivery(session, job_id, event)
+        if changed and "status" in values and self._on_status_change is not None:
+            self._on_status_change(job_id)  # after the commit: a reader woken by it sees the change
         return changed
 
     @staticmethod

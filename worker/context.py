@@ -11,6 +11,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 
+from app.changes import ChangePublisher, channel_name
 from app.config import Settings, get_settings
 from app.store import JobStore
 
@@ -31,7 +32,9 @@ def context() -> WorkerContext:
         settings = get_settings()
         # Patient: a database outage makes the worker's calls wait (with back-off) instead of
         # failing the claim or losing a result; the task is handed back after that (B2).
-        store = JobStore(settings.store_url, outage_retry_s=settings.worker_db_retry_s)
+        # Every status change this worker writes is announced, so the API shows it at once (app.changes).
+        notices = ChangePublisher(settings.redis_url, channel_name(settings.queue, settings.store_url))
+        store = JobStore(settings.store_url, outage_retry_s=settings.worker_db_retry_s, on_status_change=notices)
         store.create_schema(wait_s=max(settings.worker_db_retry_s, 60.0))
         _context = WorkerContext(settings, store)
     return _context

@@ -5,7 +5,9 @@ in one query in a thread, the jobs that have subscribers in this process and the
 polled lately, and puts their answers in the status cache. Every subscriber of a job in this
 process shares that read, and so do status polls. With several API processes each watches for its
 own subscribers: no broker is needed (the embedded deployment has none), and a few queries a
-second are cheap beside a hundred polls.
+second are cheap beside a hundred polls. With Redis, the workers also announce every status change
+(:mod:`app.changes`) and the watcher reads at once on a notice: a job's start and end reach polls
+and streams within milliseconds instead of up to an interval later.
 
 An event goes out when the job's ``version`` moves (a change a client can see: status, stage,
 progress), with that version as its id. A subscriber who falls behind is sent the newest state,
@@ -53,20 +55,42 @@ class JobWatcher:
     hundred jobs then cost a few queries a second, not four hundred requests through the app.
     """
 
-    def __init__(self, store: JobStore, cache: StatusCache, interval_s: float, hot_idle_s: float = 10.0) -> None:
+    def __init__(
+        self,
+        store: JobStore,
+        cache: StatusCache,
+        interval_s: float,
+        hot_idle_s: float = 10.0,
+        notices: tuple[str, str] | None = None,
+    ) -> None:
+        """``notices``: (Redis URL, channel) of the workers' status-change notices; None for none."""
         self.store = store
         self.cache = cache
         self.interval_s = interval_s
         self.hot_idle_s = hot_idle_s
         self._watches: dict[str, _Watch] = {}
         self._task: asyncio.Task[None] | None = None
+        self._notices = notices
+        self._listener: asyncio.Task[None] | None = None
         self._wake = asyncio.Event()
         self.reads = 0
+        self.notices_seen = 0
 
     def start(self) -> None:
         """Start the refresh loop on the running event loop (idempotent)."""
         if self._task is None:
             self._task = asyncio.get_running_loop().create_task(self._run())
+        if self._listener is None and self._notices is not None:
+            self._listener = asyncio.get_running_loop().create_task(self._listen(*self._notices))
+
+    async def _listen(self, redis_url: str, channel: str) -> None:
+        from app.changes import listen
+
+        async for job_id in listen(redis_url, channel):
+            self.notices_seen += 1
+            # Only a job someone here follows is worth a read; the round reads all of them at once.
+            if job_id in self._watches or self.cache.is_hot(job_id, self.hot_idle_s):
+                self._wake.set()
 
     def subscribe(self, job_id: str, first: JobRecord | None = None) -> Subscriber:
         """Join the watch of ``job_id``; ``first`` is a record the caller just read."""
@@ -133,11 +157,12 @@ class JobWatcher:
 
     async def close(self) -> None:
         self._watches.clear()
-        if self._task is not None:
-            self._task.cancel()
-            with contextlib.suppress(asyncio.CancelledError, Exception):
-                await self._task
-            self._task = None
+        for task in (self._task, self._listener):
+            if task is not None:
+                task.cancel()
+                with contextlib.suppress(asyncio.CancelledError, Exception):
+                    await task
+        self._task = self._listener = None
 
 
 def format_event(record: JobRecord) -> str:

@@ -23,6 +23,7 @@ from app.api.events import JobWatcher
 from app.api.keys import KeyRing
 from app.api.routes import cases, events, health, jobs, ogc, tracks, winds
 from app.api.status_cache import StatusCache, StatusCacheMiddleware, StatusHits, send_body
+from app.changes import channel_name
 from app.config import Settings, ensure_api_keys, get_settings
 from app.jobs import JobService, Sweeper, make_celery
 from app.store import JobStore
@@ -163,7 +164,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     # Refresh a little more often than the cache's TTL, so a polled job's entry is renewed before
     # it expires and polls keep hitting the cache.
     refresh_s = min(settings.events_interval_s, 0.8 * settings.status_cache_ttl_s or settings.events_interval_s)
-    state.watcher = JobWatcher(store, state.status_cache, refresh_s)
+    notices = (settings.redis_url, channel_name(settings.queue, settings.store_url)) if settings.redis_url else None
+    state.watcher = JobWatcher(store, state.status_cache, refresh_s, notices=notices)
 
     hits = StatusHits(
         state.status_cache,

@@ -46,6 +46,11 @@ class _Entry:
     watched: bool = False  # put by the watcher's batched refresh, which renews it every interval
 
 
+def _hot(e: _Entry, since: float) -> bool:
+    """An active job's answer served at or after ``since`` (monotonic seconds)."""
+    return e.body is not None and not e.final and e.used_at >= since
+
+
 class StatusCache:
     """Serialized job status bodies by job id, each fresh for ``ttl_s`` seconds (0 disables it).
 
@@ -119,11 +124,12 @@ class StatusCache:
     def hot(self, idle_s: float) -> list[str]:
         """Active jobs whose answer was served within ``idle_s``: worth refreshing ahead of the next poll."""
         since = time.monotonic() - idle_s
-        return [
-            job_id
-            for job_id, e in self._entries.items()
-            if e.body is not None and not e.final and e.used_at >= since
-        ]
+        return [job_id for job_id, e in self._entries.items() if _hot(e, since)]
+
+    def is_hot(self, job_id: str, idle_s: float) -> bool:
+        """Whether ``job_id`` is one of :meth:`hot` (without listing them all)."""
+        e = self._entries.get(job_id)
+        return e is not None and _hot(e, time.monotonic() - idle_s)
 
     def invalidate(self, job_id: str) -> None:
         """Drop the job's answer after a write: the next poll reads the store, and a read that

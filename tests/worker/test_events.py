@@ -86,3 +86,34 @@ def test_events_from_two_api_processes_follow_the_job_to_its_end(
         _subscribe(second_api + job["links"]["events"], again, [], {"Last-Event-ID": "1"})
         assert [e.event for e in again] == ["final"] and again[0].id == last_id
         assert http.get("/api/v1/jobs/not-a-job/events").status_code == 404
+
+
+def test_a_workers_status_change_reaches_a_poll_at_once_not_at_the_watchers_interval(
+    make_stack: Any, redis_url: str, ce5: dict[str, Any]
+) -> None:
+    # Cached answers live 10 s and the watcher reads every 8 s: without the worker's notices
+    # (app.changes) a poll would see the start and the end of the job seconds late, each by a lag
+    # spread over those 8 s. With them, the watcher reads the store as soon as the status moves.
+    stack: Stack = make_stack(None, redis_url, TUBES_EVENTS_INTERVAL_S="10", TUBES_STATUS_CACHE_TTL_S="10")
+    stack.start_api()
+    stack.start_worker(concurrency=1)
+    from datetime import datetime
+
+    seen: dict[str, float] = {}
+    with stack.client() as http:
+        res = http.post("/api/v1/jobs", json={"kind": "montecarlo", "spec": {**ce5, "job": {"n": 3000, "seed": 5}}})
+        assert res.status_code == 202, res.text
+        job_id = res.json()["id"]
+        deadline = time.monotonic() + 120
+        while "succeeded" not in seen:
+            job = http.get(f"/api/v1/jobs/{job_id}").json()
+            seen.setdefault(job["status"], time.time())
+            assert job["status"] not in ("failed", "cancelled"), job
+            assert time.monotonic() < deadline, f"job not done: {job}\n{stack.logs()}"
+            time.sleep(0.05)
+        timings = http.get(f"/api/v1/jobs/{job_id}").json()["timings"]
+    started = datetime.fromisoformat(timings["started_at"]).timestamp()
+    finished = datetime.fromisoformat(timings["finished_at"]).timestamp()
+    assert "running" in seen, f"the job's run ({finished - started:.1f} s) was never seen: {seen}"
+    assert seen["running"] - started < 1.5, (seen["running"] - started, stack.logs())
+    assert seen["succeeded"] - finished < 1.5, (seen["succeeded"] - finished, stack.logs())
