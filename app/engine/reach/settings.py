@@ -384,8 +384,9 @@ class TubeSettings(ResolvedModel):
         job : app.spec.JobSettings
             Fields read: ``method``, ``altitudes_m``, ``parameters`` (or ``sensitivity.selected``),
             ``population``, ``generations``, ``budget``, ``seed``, ``n`` (Monte Carlo samples of the
-            comparison), ``mc_seed``, ``n_angles``, ``initial`` (default random, seeded when the
-            budget reduces the run). The other fields belong to other kinds.
+            comparison), ``mc_seed``, ``design`` (of that sample), ``n_angles``, ``initial``
+            (default random, seeded when the budget reduces the run). The other fields belong to
+            other kinds.
         default_budget : int or None
             The budget of a job that names no budget, population or generations (default
             ``app.spec.DEFAULT_TUBE_BUDGET``: a default job runs in seconds, not the paper's 50
