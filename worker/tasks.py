@@ -53,16 +53,19 @@ def _start_liveness(sender: Any = None, **_: Any) -> None:
     _webhooks = WebhookSender(settings)
 
 
+def _background_threads() -> tuple[WorkerLiveness | WebhookSender, ...]:
+    """The main process's threads that are set up (liveness first): started and stopped together."""
+    return tuple(thread for thread in (_liveness, _webhooks) if thread is not None)
+
+
 @worker_ready.connect
 def _start_threads_once_the_pool_is_forked(**_: Any) -> None:
     # The liveness and webhook threads open SQLite connections; a pool process forked while one is
     # open inherits SQLite's per-process lock and WAL-index state and may then read a stale snapshot
     # for good (seen: a queued job that one pool process could never claim). Receipts of messages
     # taken before this wait in memory and are written on the liveness thread's first round.
-    if _liveness is not None:
-        _liveness.start()
-    if _webhooks is not None:
-        _webhooks.start()
+    for thread in _background_threads():
+        thread.start()
 
 
 @task_received.connect
@@ -78,10 +81,8 @@ def _note_receipt(request: Any = None, **_: Any) -> None:
 
 @worker_shutdown.connect
 def _stop_liveness(**_: Any) -> None:
-    if _liveness is not None:
-        _liveness.stop()
-    if _webhooks is not None:
-        _webhooks.stop()
+    for thread in _background_threads():
+        thread.stop()
 
 
 def _hand_back_on_outage(run: Callable[[], T]) -> T:
