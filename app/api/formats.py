@@ -87,14 +87,6 @@ def to_czml(collection: dict[str, Any], name: str) -> str:
     return json.dumps(build_czml(collection, name=name), separators=(",", ":"))
 
 
-MEDIA_TYPES = {
-    "geojson": "application/geo+json",
-    "kml": "application/vnd.google-earth.kml+xml",
-    "czml": "application/json",
-    "csv": "text/csv",
-}
-
-
 def render(collection: dict[str, Any], fmt: str, name: str) -> str:
     """The result as text in one of the download formats: kml, czml or csv."""
     if fmt == "kml":

@@ -28,11 +28,17 @@ JobStage = StrEnum("JobStage", {name: name for name in STAGE_NAMES})  # type: ig
 """What a job is doing, by name (app.store.STAGE_NAMES)."""
 
 
-class ResultFormat(StrEnum):
-    geojson = "geojson"
-    kml = "kml"
-    czml = "czml"
-    csv = "csv"
+#: The result formats, by the name ``?format=`` takes (GeoJSON, the default, first), and their media
+#: types: the enum, the links and the result route read this table.
+RESULT_MEDIA_TYPES = {
+    "geojson": "application/geo+json",
+    "kml": "application/vnd.google-earth.kml+xml",
+    "czml": "application/json",
+    "csv": "text/csv",
+}
+
+ResultFormat = StrEnum("ResultFormat", {name: name for name in RESULT_MEDIA_TYPES})  # type: ignore[misc]
+"""A result format, by name (RESULT_MEDIA_TYPES)."""
 
 
 class Link(BaseModel):
@@ -67,18 +73,18 @@ class JobLinks(BaseModel):
         """The links of the job at ``job_path`` (e.g. ``/api/v1/jobs/<id>``)."""
         result = f"{job_path}/result"
 
-        def fmt(name: str, media_type: str, title: str) -> Link:
+        def fmt(name: str, title: str) -> Link:
             href = result if name == "geojson" else f"{result}?format={name}"
-            return Link(rel="result", href=href, type=media_type, title=title)
+            return Link(rel="result", href=href, type=RESULT_MEDIA_TYPES[name], title=title)
 
         return JobLinks(
             self=job_path,
             result=result,
             events=f"{job_path}/events",
-            geojson=fmt("geojson", "application/geo+json", "Result as a GeoJSON FeatureCollection"),
-            kml=fmt("kml", "application/vnd.google-earth.kml+xml", "Result as KML (Google Earth)"),
-            csv=fmt("csv", "text/csv", "Result as CSV, one row per position"),
-            czml=fmt("czml", "application/json", "Result as CZML (Cesium)"),
+            geojson=fmt("geojson", "Result as a GeoJSON FeatureCollection"),
+            kml=fmt("kml", "Result as KML (Google Earth)"),
+            csv=fmt("csv", "Result as CSV, one row per position"),
+            czml=fmt("czml", "Result as CZML (Cesium)"),
             map=Link(rel="map", href=f"{job_path}/map.html", type="text/html", title="Standalone offline map"),
             metrics=Link(
                 rel="metrics",

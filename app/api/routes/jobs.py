@@ -16,6 +16,7 @@ from app.api import formats
 from app.api.deps import JobId, ReaderDep, ServiceDep, SettingsDep, StoreDep, WriterDep, find_job
 from app.jobs import preflight
 from app.schemas.jobs import (
+    RESULT_MEDIA_TYPES,
     DeliveriesPublic,
     DeliveryPublic,
     EstimatePublic,
@@ -30,7 +31,6 @@ from app.store import FINAL, JobRecord
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 
-MEDIA_TYPES = {f: formats.MEDIA_TYPES[f.value] for f in ResultFormat}
 _401: dict[int | str, dict[str, Any]] = {401: {"model": Message, "description": "missing or invalid API key"}}
 _404: dict[int | str, dict[str, Any]] = {404: {"model": Message, "description": "no such job"}}
 
@@ -147,7 +147,7 @@ def _succeeded_part(
         409: {"model": Message, "description": "the job has not succeeded (yet)"},
         200: {
             "description": "GeoJSON FeatureCollection (default), KML, CZML or CSV",
-            "content": {"application/geo+json": {}, MEDIA_TYPES[ResultFormat.kml]: {}, "text/csv": {}},
+            "content": {"application/geo+json": {}, RESULT_MEDIA_TYPES["kml"]: {}, "text/csv": {}},
         },
     },
 )
@@ -155,17 +155,17 @@ def get_result(
     job_id: JobId,
     store: StoreDep,
     reader: ReaderDep,
-    format: Annotated[ResultFormat, Query(description="geojson (default), kml, czml or csv")] = ResultFormat.geojson,
+    format: Annotated[ResultFormat, Query(description="geojson (default), kml, czml or csv")] = ResultFormat("geojson"),
 ) -> Response:
     """The result of a succeeded job: GeoJSON FeatureCollection by default, or ?format=kml / czml / csv."""
     record, result = _succeeded_part(store, job_id, reader, "result", lambda r: r.result)
     filename = f"tubes-{record.kind}-{record.id}"
-    if format is ResultFormat.geojson:
-        return JSONResponse(result, media_type=MEDIA_TYPES[format])
+    if format == "geojson":
+        return JSONResponse(result, media_type=RESULT_MEDIA_TYPES[format])
     text = formats.render(result, format.value, filename)
     return PlainTextResponse(
         text,
-        media_type=MEDIA_TYPES[format],
+        media_type=RESULT_MEDIA_TYPES[format],
         headers={"Content-Disposition": f'attachment; filename="{filename}.{format.value}"'},
     )
 
