@@ -10,15 +10,24 @@ results of every kind to them; extra properties may be added later, so they are 
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any, Generic, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field
 
 Position = list[float]
+G = TypeVar("G")
+P = TypeVar("P")
 
 
 class _Open(BaseModel):
     model_config = ConfigDict(extra="allow")
+
+
+class _Feature(_Open, Generic[G, P]):
+    # A GeoJSON Feature; each subclass names its geometry G and its properties P.
+    type: Literal["Feature"]
+    geometry: G
+    properties: P
 
 
 # -- geometries ------------------------------------------------------------------------------------
@@ -63,10 +72,8 @@ class ProbabilityProperties(_Open):
     reliable: bool = Field(description="At least 10 samples lie beyond the level.")
 
 
-class ProbabilityFeature(_Open):
-    type: Literal["Feature"]
-    geometry: PolygonGeometry | MultiPolygonGeometry
-    properties: ProbabilityProperties
+class ProbabilityFeature(_Feature[PolygonGeometry | MultiPolygonGeometry, ProbabilityProperties]):
+    pass
 
 
 class ZoneProperties(_Open):
@@ -80,10 +87,8 @@ class ZoneProperties(_Open):
     closest_m: float | None = Field(description="Distance from the ground ring when not reachable, m.")
 
 
-class ZoneFeature(_Open):
-    type: Literal["Feature"]
-    geometry: PolygonGeometry
-    properties: ZoneProperties
+class ZoneFeature(_Feature[PolygonGeometry, ZoneProperties]):
+    pass
 
 
 # -- simulate ---------------------------------------------------------------------------------------
@@ -97,18 +102,12 @@ class SimulateLandingProperties(_Open):
     time_s: float = Field(description="Time from deployment to landing.")
 
 
-class SimulateTrack(_Open):
+class SimulateTrack(_Feature[LineStringGeometry, SimulateTrackProperties]):
     """The nominal descent, thinned to about 1,000 positions [lon, lat, altitude_m]."""
 
-    type: Literal["Feature"]
-    geometry: LineStringGeometry
-    properties: SimulateTrackProperties
 
-
-class SimulateLanding(_Open):
-    type: Literal["Feature"]
-    geometry: PointGeometry
-    properties: SimulateLandingProperties
+class SimulateLanding(_Feature[PointGeometry, SimulateLandingProperties]):
+    pass
 
 
 class SimulateResult(_Open):
@@ -164,22 +163,16 @@ class EllipseProperties(_AtAltitude):
     area_m2: float
 
 
-class CloudFeature(_Open):
-    type: Literal["Feature"]
-    geometry: MultiPointGeometry
-    properties: CloudProperties
+class CloudFeature(_Feature[MultiPointGeometry, CloudProperties]):
+    pass
 
 
-class PointStatFeature(_Open):
-    type: Literal["Feature"]
-    geometry: PointGeometry
-    properties: NominalPointProperties | MeanProperties
+class PointStatFeature(_Feature[PointGeometry, NominalPointProperties | MeanProperties]):
+    pass
 
 
-class AreaFeature(_Open):
-    type: Literal["Feature"]
-    geometry: PolygonGeometry
-    properties: HullProperties | EllipseProperties
+class AreaFeature(_Feature[PolygonGeometry, HullProperties | EllipseProperties]):
+    pass
 
 
 class MonteCarloResult(_Open):
@@ -217,12 +210,8 @@ class SensitivityProperties(_Open):
     )
 
 
-class SensitivityFeature(_Open):
+class SensitivityFeature(_Feature[None, SensitivityProperties]):
     """The indices are not a place: one Feature with a null geometry (RFC 7946 allows it)."""
-
-    type: Literal["Feature"]
-    geometry: None
-    properties: SensitivityProperties
 
 
 class SensitivityResult(_Open):
@@ -276,38 +265,24 @@ class TubeLandingProperties(TimeWindowProperties):
     altitude_m: float
 
 
-class RingFeature(_Open):
+class RingFeature(_Feature[PolygonGeometry | MultiPolygonGeometry, RingProperties]):
     """A ring: a Polygon (moead: 360 vertices star-shaped about O^H) or a MultiPolygon with holes (faces)."""
 
-    type: Literal["Feature"]
-    geometry: PolygonGeometry | MultiPolygonGeometry
-    properties: RingProperties
 
-
-class RingLevelFeature(_Open):
+class RingLevelFeature(_Feature[PolygonGeometry | MultiPolygonGeometry, RingLevelProperties]):
     """faces: the region on the slider's fine altitude grid (docs/tube.md)."""
 
-    type: Literal["Feature"]
-    geometry: PolygonGeometry | MultiPolygonGeometry
-    properties: RingLevelProperties
+
+class TubeTrackFeature(_Feature[LineStringGeometry, TubeNominalProperties]):
+    pass
 
 
-class TubeTrackFeature(_Open):
-    type: Literal["Feature"]
-    geometry: LineStringGeometry
-    properties: TubeNominalProperties
+class TubeCloudFeature(_Feature[MultiPointGeometry, TubeMonteCarloProperties]):
+    pass
 
 
-class TubeCloudFeature(_Open):
-    type: Literal["Feature"]
-    geometry: MultiPointGeometry
-    properties: TubeMonteCarloProperties
-
-
-class TubeLandingFeature(_Open):
-    type: Literal["Feature"]
-    geometry: PointGeometry
-    properties: TubeLandingProperties
+class TubeLandingFeature(_Feature[PointGeometry, TubeLandingProperties]):
+    pass
 
 
 class TubeResult(_Open):
