@@ -255,6 +255,71 @@ def test_level_slider_step_stays_cheap(
     assert record.errors == []
 
 
+# Every level at each of several views (the first; zoomed in, at once and after the idle-time
+# projection; panned; zoomed out; far away, the ring out of view): the slider's path against a
+# reference layer given the same LatLngs by Leaflet's own setLatLngs (what a step did before the
+# levels' paths were kept), and the slider's LatLngs for the level.
+LEVEL_VIEWS_JS = """async () => {
+  const m = TubesApp.state.map, layer = TubesApp.state.result.slider, s = document.getElementById('altitude-slider');
+  const frame = () => new Promise(r => requestAnimationFrame(r));
+  const idle = async () => {
+    for (let i = 0; i < 5; i++) await new Promise(r => requestIdleCallback(r, { timeout: 500 }));
+  };
+  const options = Object.assign({}, layer.options, { className: 'slider-reference' });
+  const ref = L.polygon([[[[0, 0], [0, 1], [1, 1]]]], options).addTo(m);
+  const lo = Number(s.min), step = Number(s.step), k = Math.round((Number(s.max) - lo) / step) + 1;
+  const home = m.getCenter(), out = { views: [], latlngs: {} };
+  function walk(label) {
+    const view = { label: label, zoom: m.getZoom(), mismatches: [], empty: 0 };
+    for (let i = 0; i < k; i++) {
+      const alt = lo + step * ((i * 7) % k);
+      s.value = String(alt);
+      s.dispatchEvent(new Event('input'));
+      ref.setLatLngs(layer.getLatLngs());
+      const d = layer._path.getAttribute('d');
+      if (d !== ref._path.getAttribute('d')) view.mismatches.push(alt);
+      if (d === 'M0 0') view.empty++;
+      out.latlngs[alt] = layer.getLatLngs().map(poly => poly.map(ring => ring.map(q => [q.lng, q.lat])));
+    }
+    out.views.push(view);
+  }
+  walk('first');
+  await idle(); walk('first, projected');
+  m.setZoom(m.getZoom() + 2, { animate: false }); await frame(); walk('zoomed in');
+  await idle(); walk('zoomed in, projected');
+  m.panBy([160, -120], { animate: false }); await frame(); walk('panned');
+  m.setZoom(m.getZoom() - 3, { animate: false }); await idle(); walk('zoomed out');
+  m.setView([home.lat + 20, home.lng + 40], m.getZoom(), { animate: false }); await frame(); walk('far away');
+  m.setView(home, m.getZoom(), { animate: false }); await frame(); walk('back');
+  ref.remove();
+  return out;
+}"""
+
+
+def test_level_slider_draws_what_setlatlngs_draws_at_every_view(
+    any_page: tuple[Any, PageRecord], live_server: LiveServer, faces_job: tuple[str, dict[str, Any]]
+) -> None:
+    """The level's outline is projected once per view and kept: after zooms and pans, and for a
+    ring out of view, the path is the one Leaflet's setLatLngs draws, and the LatLngs are the level's."""
+    pg, record = any_page
+    job_id, tube = faces_job
+    open_faces(pg, live_server, job_id)
+    out = pg.evaluate(LEVEL_VIEWS_JS)
+    assert [v["label"] for v in out["views"]][-1] == "back"
+    for view in out["views"]:
+        assert view["mismatches"] == [], view
+    # Drawn where it is in view (zoomed in on a phone some levels are not), nothing when none is.
+    assert {v["label"]: v["empty"] for v in out["views"]}.get("first") == 0
+    assert {v["label"]: v["empty"] for v in out["views"]}.get("far away") == 17
+    for f in of_kind(tube, "ring_level"):
+        geom = f["geometry"]
+        polys = geom["coordinates"] if geom["type"] == "MultiPolygon" else [geom["coordinates"]]
+        want = [[[list(q) for q in ring[:-1]] for ring in poly] for poly in polys]  # open, as Leaflet keeps them
+        got = out["latlngs"][str(int(f["properties"]["altitude_m"]))]
+        assert got == want, f["properties"]["altitude_m"]
+    assert record.errors == []
+
+
 def test_slider_on_uneven_levels_shows_the_nearest_and_says_so(
     page: tuple[Any, PageRecord], live_server: LiveServer
 ) -> None:

@@ -183,16 +183,110 @@ function crossingAt(res, alt) {
 }
 
 /**
+ * One level's outline as Leaflet draws it at the map's current view, the steps of layer.setLatLngs()
+ * (Leaflet 1.9: Polyline._setLatLngs, _project, Polygon._clipPoints with noClip, _simplifyPoints,
+ * SVG pointsToPath) run once and kept, so that showing the level again at this view only swaps them
+ * in: no projection, no new Points, no path string, nothing for the garbage collector.
+ */
+function LevelPath(latlngs) {
+  this.latlngs = latlngs;  // [[exterior, hole, ...], ...] of LatLngs
+  this.converted = null;   // the layer's _latlngs and _bounds for them (as _setLatLngs makes them)
+  this.bounds = null;
+  this.zoom = null;        // the view it was projected at: zoom and pixel origin
+  this.ox = null;
+  this.oy = null;
+}
+
+/** Leaflet's _setLatLngs for these LatLngs, on `layer` (kept: a LatLng outline does not depend on the view). */
+LevelPath.prototype.convert = function (layer) {
+  if (!this.converted) {
+    layer._setLatLngs(this.latlngs);
+    this.converted = layer._latlngs;
+    this.bounds = layer._bounds;
+  }
+};
+
+LevelPath.prototype.current = function (map) {
+  var o = map.getPixelOrigin();
+  return this.zoom === map.getZoom() && this.ox === o.x && this.oy === o.y;
+};
+
+/** Project at the map's current view: Polyline._project (rings and pixel bounds), then the simplified rings and their path. */
+LevelPath.prototype.project = function (layer) {
+  var map = layer._map, raw = [], px = L.bounds([]), tol = layer.options.smoothFactor;
+  this.converted.forEach(function (poly) {
+    poly.forEach(function (ring) {
+      var pts = new Array(ring.length);
+      for (var i = 0; i < ring.length; i++) { pts[i] = map.latLngToLayerPoint(ring[i]); px.extend(pts[i]); }
+      raw.push(pts);
+    });
+  });
+  this.raw = raw;
+  if (this.bounds.isValid() && px.isValid()) {
+    var w = layer._clickTolerance();
+    this.rawPx = px;
+    this.px = L.bounds(px.min.subtract([w, w]), px.max.add([w, w]));
+  } else {
+    this.rawPx = this.px = null;  // Leaflet keeps the layer's previous ones; nothing is drawn either way
+  }
+  this.simple = raw.map(function (pts) { return L.LineUtil.simplify(pts, tol); });
+  this.path = L.SVG.pointsToPath(this.simple, true);
+  var o = map.getPixelOrigin();
+  this.zoom = map.getZoom();
+  this.ox = o.x;
+  this.oy = o.y;
+};
+
+/**
+ * Show this level on `layer`, leaving the layer as setLatLngs() would: its LatLngs and bounds, and
+ * on the map its projected rings, pixel bounds, parts and SVG path, so that Leaflet's own redraws
+ * (a pan's, a zoom's) carry on from them. The rings are the layer's own copies of the outer arrays:
+ * Leaflet's _simplifyPoints replaces their elements in place.
+ */
+LevelPath.prototype.showOn = function (layer) {
+  this.convert(layer);
+  layer._latlngs = this.converted;
+  layer._bounds = this.bounds;
+  var map = layer._map;
+  if (!map || !layer._path) return;  // off the map (its toggle): Leaflet projects it when it is added again
+  if (!this.current(map)) this.project(layer);
+  if (this.px) {
+    layer._rawPxBounds = this.rawPx;
+    layer._pxBounds = this.px;
+  }
+  // Polygon._clipPoints, noClip: the rings when the outline's pixel bounds meet the renderer's
+  // (padded by the stroke weight), else nothing ("M0 0").
+  var b = layer._renderer._bounds, w = layer.options.weight, px = layer._pxBounds;
+  if (px && b && px.min.x <= b.max.x + w && px.max.x >= b.min.x - w && px.min.y <= b.max.y + w && px.max.y >= b.min.y - w) {
+    layer._rings = layer._parts = this.simple.slice();
+    layer._path.setAttribute("d", this.path);
+  } else {
+    layer._rings = this.raw.slice();
+    layer._parts = [];
+    layer._path.setAttribute("d", "M0 0");
+  }
+};
+
+/** `node`'s text, written only when it changes (the page's own last write is `last`); returns the text. */
+function writeText(node, text, last) {
+  if (text !== last) node.textContent = text;
+  return text;
+}
+
+/**
  * The faces method's path: the slider shows the engine's region at the level nearest its value.
- * A step costs a lookup and one setLatLngs on the one layer: every level's Leaflet LatLngs (as a
- * MultiPolygon, [[exterior, hole, ...], ...], whatever the feature's type, so the layer's nesting
- * never changes), its text and its crossing time are made once here.
+ * Every level's Leaflet LatLngs (as a MultiPolygon, [[exterior, hole, ...], ...], whatever the
+ * feature's type, so the layer's nesting never changes), its texts and its crossing time are made
+ * once here; its projected outline and SVG path once per view (LevelPath), in idle time after the
+ * result is drawn and again after a zoom, or at the first step that needs it. A step then swaps the
+ * level's outline into the one layer and writes the texts that changed: it allocates next to
+ * nothing, so it neither brings on a garbage collection nor pays for one.
  */
 function setUpLevelSlider(res, levels) {
-  var slider = $("altitude-slider"), info = $("slider-info"), toggle = $("toggle-slider");
+  var slider = $("altitude-slider"), info = $("slider-info"), toggle = $("toggle-slider"), value = $("altitude-value");
   slider.disabled = false;
   toggle.disabled = false;
-  $("altitude-value").textContent = "";
+  value.textContent = "";
   var low = levels[0].alt, high = levels[levels.length - 1].alt, spacing = spacingOf(levels);
   slider.min = String(low);
   slider.max = String(high);
@@ -206,40 +300,76 @@ function setUpLevelSlider(res, levels) {
     var tn = crossingAt(res, lv.alt);
     var size = "Ring area " + fmtArea(lv.area) + ", radius ≈ " + fmtDistance(equivalentRadius(lv.area)) + " (equal area), " +
       fmtShape(lv.parts, lv.holes);
+    var when = tn !== null ? " Nominal crossing " + fmtT(tn) + "." : "";
+    var tail = (lv.computed ? " (a job altitude; " + grid + ")." : " (" + grid + ").") + when;
     return {
       level: lv,
-      latlngs: lv.polys.map(function (poly) { return poly.map(function (ring) { return ring.map(function (q) { return L.latLng(q[1], q[0]); }); }); }),
+      outline: new LevelPath(lv.polys.map(function (poly) { return poly.map(function (ring) { return ring.map(function (q) { return L.latLng(q[1], q[0]); }); }); })),
+      value: fmtAlt(lv.alt),
       size: size,
-      when: tn !== null ? " Nominal crossing " + fmtT(tn) + "." : "",
+      tail: tail,
+      // The text on the level itself; between levels (uneven ones) it also says the slider's altitude.
+      info: size + ", traced at " + fmtAlt(lv.alt) + tail,
       tooltip: "<b>" + fmtAlt(lv.alt) + "</b> (traced" + (lv.computed ? ", a job altitude" : "") + ")<br>area " + fmtArea(lv.area) +
         "<br>" + fmtShape(lv.parts, lv.holes) + (tn !== null ? "<br>nominal crossing " + fmtT(tn) : ""),
     };
   });
-  var layer = L.polygon(drawn[0].latlngs, {
+  var layer = L.polygon(drawn[0].outline.latlngs, {
     color: PALETTES.accents.slider, weight: 3, fill: false, dashArray: "8 5", className: "tube-slider-ring", noClip: true,
   });
   layer.bindTooltip("", { sticky: true });
   res.slider = layer;
   res.entries.push({ layer: layer, group: "slider", alt: null });
   layer.addTo(state.map);
-  var shown = -1;
+  var shown = -1, lastValue = "", lastInfo = "";
+
+  // Project the levels not yet projected at this view, a few at a time in idle time; again after
+  // every zoom or view reset (a pan keeps the projection).
+  var pending = null;
+  function warm(deadline) {
+    pending = null;
+    if (res.cancelled || !layer._map) return;
+    var done = 0;
+    for (var k = 0; k < drawn.length; k++) {
+      var o = drawn[k].outline;
+      if (o.current(state.map)) continue;
+      // At least one level a call, so that a page never idle still gets there (the callback's timeout).
+      if (done > 0 && deadline && deadline.timeRemaining() < 2) { schedule(); return; }
+      var keep = [layer._latlngs, layer._bounds];
+      o.convert(layer);
+      o.project(layer);
+      layer._latlngs = keep[0];  // convert() may have run _setLatLngs: the layer keeps its own level
+      layer._bounds = keep[1];
+      done++;
+    }
+  }
+  function schedule() {
+    if (pending !== null) return;
+    pending = window.requestIdleCallback ? window.requestIdleCallback(warm, { timeout: 1000 }) : setTimeout(warm, 50);
+  }
+  function onView() {
+    if (res.cancelled) { state.map.off("zoomend viewreset", onView); return; }
+    schedule();
+  }
+  state.map.on("zoomend viewreset", onView);
+  layer.on("add", schedule);  // back on the map after its toggle: the view may have changed meanwhile
 
   function update() {
     var t0 = performance.now();
     var alt = Number(slider.value), k = nearestLevel(levels, alt), d = drawn[k], lv = d.level;
     if (k !== shown) {  // a position that picks the level already drawn redraws nothing but the text
-      layer.setLatLngs(d.latlngs);
+      d.outline.showOn(layer);
       layer.setTooltipContent(d.tooltip);
       shown = k;
     }
-    $("altitude-value").textContent = fmtAlt(lv.alt);
+    lastValue = writeText(value, d.value, lastValue);
     // On a level (to within rounding: a step of 437.5 m, say): its altitude; else which level it shows.
     var onLevel = Math.abs(lv.alt - alt) < 0.5;
-    var where = onLevel ? "traced at " + fmtAlt(lv.alt) : "the level nearest " + fmtAlt(alt) + ", traced at " + fmtAlt(lv.alt);
-    info.textContent = d.size + ", " + where + (lv.computed ? " (a job altitude; " + grid + ")." : " (" + grid + ").") + d.when;
+    lastInfo = writeText(info, onLevel ? d.info : d.size + ", the level nearest " + fmtAlt(alt) + ", traced at " + d.value + d.tail, lastInfo);
     state.timings.slider.push(performance.now() - t0);
     if (state.timings.slider.length > 1000) state.timings.slider.shift();
   }
   slider.oninput = update;
   update();
+  schedule();
 }
