@@ -277,8 +277,8 @@ function writeText(node, text, last) {
  * The faces method's path: the slider shows the engine's region at the level nearest its value.
  * Every level's Leaflet LatLngs (as a MultiPolygon, [[exterior, hole, ...], ...], whatever the
  * feature's type, so the layer's nesting never changes), its texts and its crossing time are made
- * once here; its projected outline and SVG path once per view (LevelPath), in idle time after the
- * result is drawn and again after a zoom, or at the first step that needs it. A step then swaps the
+ * once here; its projected outline and SVG path once per view (LevelPath), just after the result
+ * is drawn and again after a zoom, or at the first step that needs it. A step then swaps the
  * level's outline into the one layer and writes the texts that changed: it allocates next to
  * nothing, so it neither brings on a garbage collection nor pays for one.
  */
@@ -323,29 +323,27 @@ function setUpLevelSlider(res, levels) {
   layer.addTo(state.map);
   var shown = -1, lastValue = "", lastInfo = "";
 
-  // Project the levels not yet projected at this view, a few at a time in idle time; again after
-  // every zoom or view reset (a pan keeps the projection).
-  var pending = null;
-  function warm(deadline) {
-    pending = null;
+  // Project every level not yet projected at this view: once the result is on the screen (a task
+  // after its first frame: 17 levels of a few hundred vertices take a few ms) and again after every
+  // zoom or view reset (a pan keeps the projection). A step that comes first projects its own level.
+  var pending = false;
+  function warm() {
+    pending = false;
     if (res.cancelled || !layer._map) return;
-    var done = 0;
     for (var k = 0; k < drawn.length; k++) {
       var o = drawn[k].outline;
       if (o.current(state.map)) continue;
-      // At least one level a call, so that a page never idle still gets there (the callback's timeout).
-      if (done > 0 && deadline && deadline.timeRemaining() < 2) { schedule(); return; }
       var keep = [layer._latlngs, layer._bounds];
       o.convert(layer);
       o.project(layer);
       layer._latlngs = keep[0];  // convert() may have run _setLatLngs: the layer keeps its own level
       layer._bounds = keep[1];
-      done++;
     }
   }
   function schedule() {
-    if (pending !== null) return;
-    pending = window.requestIdleCallback ? window.requestIdleCallback(warm, { timeout: 1000 }) : setTimeout(warm, 50);
+    if (pending) return;
+    pending = true;
+    requestAnimationFrame(function () { setTimeout(warm, 0); });
   }
   function onView() {
     if (res.cancelled) { state.map.off("zoomend viewreset", onView); return; }
