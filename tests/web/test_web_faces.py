@@ -267,6 +267,15 @@ LEVEL_VIEWS_JS = """async () => {
   };
   const options = Object.assign({}, layer.options, { className: 'slider-reference' });
   const ref = L.polygon([[[[0, 0], [0, 1], [1, 1]]]], options).addTo(m);
+  // Until the map stays put over three frames (the result's fitBounds, a phone's folding panel).
+  m.stop();
+  let last = '', same = 0;
+  for (let i = 0; i < 60 && same < 3; i++) {
+    await frame();
+    const q = m.getContainer().getBoundingClientRect();
+    const key = [q.left, q.top, q.width, q.height, m.getCenter().lat, m.getCenter().lng, m.getZoom()].join();
+    same = key === last ? same + 1 : 0; last = key;
+  }
   const lo = Number(s.min), step = Number(s.step), k = Math.round((Number(s.max) - lo) / step) + 1;
   const home = m.getCenter(), out = { views: [], latlngs: {} };
   function walk(label) {
@@ -306,6 +315,7 @@ def test_level_slider_draws_what_setlatlngs_draws_at_every_view(
     open_faces(pg, live_server, job_id)
     out = pg.evaluate(LEVEL_VIEWS_JS)
     assert [v["label"] for v in out["views"]][-1] == "back"
+    assert len({v["zoom"] for v in out["views"]}) == 3, out["views"]
     for view in out["views"]:
         assert view["mismatches"] == [], view
     # Drawn where it is in view (zoomed in on a phone some levels are not), nothing when none is.

@@ -361,6 +361,68 @@ def test_basemap_comes_from_the_configured_tile_url_only(
     assert "test tiles" in pg.inner_text(".leaflet-control-attribution")
 
 
+# The blended ring at many slider positions and several views (the first; zoomed in; panned; zoomed
+# out; far away, the ring out of view): the slider's path, pixel bounds and LatLng bounds against a
+# reference layer given the same LatLngs by Leaflet's own setLatLngs (what a step did before the
+# blend was projected into the layer's own Points).
+BLEND_VIEWS_JS = """async () => {
+  const m = TubesApp.state.map, layer = TubesApp.state.result.slider, s = document.getElementById('altitude-slider');
+  const frame = () => new Promise(r => requestAnimationFrame(r));
+  const options = Object.assign({}, layer.options, { className: 'slider-reference' });
+  const ref = L.polygon([[0, 0], [0, 1], [1, 1]], options).addTo(m);
+  // Until the map stays put over three frames (the result's fitBounds, a phone's folding panel).
+  m.stop();
+  let last = '', same = 0;
+  for (let i = 0; i < 60 && same < 3; i++) {
+    await frame();
+    const q = m.getContainer().getBoundingClientRect();
+    const key = [q.left, q.top, q.width, q.height, m.getCenter().lat, m.getCenter().lng, m.getZoom()].join();
+    same = key === last ? same + 1 : 0; last = key;
+  }
+  const lo = Number(s.min), hi = Number(s.max), home = m.getCenter(), views = [];
+  const box = b => b ? [b.min.x, b.min.y, b.max.x, b.max.y].join() : null;
+  function walk(label) {
+    const view = { label: label, zoom: m.getZoom(), mismatches: [], empty: 0, steps: 0 };
+    for (let i = 0; i < 60; i++) {
+      s.value = String(lo + (hi - lo) * ((i * 37) % 60) / 60);
+      s.dispatchEvent(new Event('input'));
+      ref.setLatLngs(layer.getLatLngs()[0].map(l => L.latLng(l.lat, l.lng)));
+      const d = layer._path.getAttribute('d');
+      const same = d === ref._path.getAttribute('d') && box(layer._pxBounds) === box(ref._pxBounds) &&
+        layer.getBounds().toBBoxString() === ref.getBounds().toBBoxString();
+      if (!same) view.mismatches.push(s.value);
+      if (d === 'M0 0') view.empty++;
+      view.steps++;
+    }
+    views.push(view);
+  }
+  walk('first');
+  m.setZoom(m.getZoom() + 2, { animate: false }); await frame(); walk('zoomed in');
+  m.panBy([160, -120], { animate: false }); await frame(); walk('panned');
+  m.setZoom(m.getZoom() - 3, { animate: false }); await frame(); walk('zoomed out');
+  m.setView([home.lat + 20, home.lng + 40], m.getZoom(), { animate: false }); await frame(); walk('far away');
+  m.setView(home, m.getZoom(), { animate: false }); await frame(); walk('back');
+  ref.remove();
+  return views;
+}"""
+
+
+def test_slider_blend_draws_what_setlatlngs_draws_at_every_view(
+    page: tuple[Any, PageRecord], live_server: LiveServer, seeded: SeededJobs
+) -> None:
+    pg, record = page
+    open_job(pg, live_server, seeded.finished)
+    pg.wait_for_selector("path.tube-slider-ring")
+    views = pg.evaluate(BLEND_VIEWS_JS)
+    assert [v["label"] for v in views] == ["first", "zoomed in", "panned", "zoomed out", "far away", "back"]
+    assert len({v["zoom"] for v in views}) == 3, views
+    for view in views:
+        assert view["mismatches"] == [], view
+    # Drawn where it is in view (zoomed in, some of the rings are not), nothing when none is.
+    assert views[0]["empty"] == 0 and views[4]["empty"] == views[4]["steps"], views
+    assert record.errors == []
+
+
 def test_slider_uses_the_results_fine_ring_grid_when_it_has_one(
     page: tuple[Any, PageRecord], live_server: LiveServer
 ) -> None:

@@ -53,6 +53,92 @@ function sliderRings(res) {
   return Array.from(byAlt.values()).sort(function (a, b) { return a.alt - b.alt; });
 }
 
+/**
+ * The blended ring's outline on its layer, redrawn in place: what layer.setLatLngs(latlngs) does
+ * (Leaflet 1.9: Polyline._setLatLngs, _project, Polygon._clipPoints with noClip, _simplifyPoints,
+ * SVG pointsToPath), but into objects made once here (the layer's LatLngs wrapper and bounds, one
+ * Point per vertex, the pixel bounds), projecting with Leaflet's own arithmetic (Web Mercator,
+ * map.latLngToLayerPoint's rounding), so that a step leaves next to no garbage: the simplified
+ * ring's arrays and the path string.
+ */
+function BlendOutline(latlngs) {
+  this.latlngs = latlngs;        // the blend writes into these LatLngs
+  this.wrapped = [latlngs];      // Polygon._setLatLngs nests a flat ring
+  this.bounds = L.latLngBounds(latlngs);
+  this.pts = latlngs.map(function () { return L.point(0, 0); });
+  this.raw = [this.pts];
+  this.simple = [null];
+  this.rawPx = L.bounds(L.point(0, 0), L.point(0, 0));
+  this.px = L.bounds(L.point(0, 0), L.point(0, 0));
+}
+
+/** map.latLngToLayerPoint(latlng) into `out`: the same operations in the same order, for Web Mercator. */
+function mercatorInto(out, ll, proj, tr, scale, origin) {
+  var d = Math.PI / 180, max = proj.MAX_LATITUDE, lat = Math.max(Math.min(max, ll.lat), -max), sin = Math.sin(lat * d);
+  var x = proj.R * ll.lng * d, y = proj.R * Math.log((1 + sin) / (1 - sin)) / 2;
+  x = scale * (tr._a * x + tr._b);
+  y = scale * (tr._c * y + tr._d);
+  out.x = Math.round(x) - origin.x;
+  out.y = Math.round(y) - origin.y;
+}
+
+BlendOutline.prototype.showOn = function (layer) {
+  var ll = this.latlngs, n = ll.length, map = layer._map;
+  // Polygon._convertLatLngs drops a last vertex equal to the first: a blend never makes one, but
+  // should it, Leaflet's own setLatLngs draws it.
+  if (n < 3 || ll[0].equals(ll[n - 1])) { layer.setLatLngs(ll); return; }
+  var sw = this.bounds._southWest, ne = this.bounds._northEast, j, p;
+  sw.lat = ne.lat = ll[0].lat;
+  sw.lng = ne.lng = ll[0].lng;
+  for (j = 1; j < n; j++) {
+    p = ll[j];
+    sw.lat = Math.min(p.lat, sw.lat);
+    sw.lng = Math.min(p.lng, sw.lng);
+    ne.lat = Math.max(p.lat, ne.lat);
+    ne.lng = Math.max(p.lng, ne.lng);
+  }
+  layer._latlngs = this.wrapped;
+  layer._bounds = this.bounds;
+  if (!map || !layer._path) return;  // off the map (its toggle): Leaflet projects it when it is added again
+  var crs = map.options.crs, pts = this.pts, origin = map.getPixelOrigin();
+  if (crs.projection === L.Projection.SphericalMercator && crs.transformation && crs.transformation._a !== undefined) {
+    var scale = crs.scale(map.getZoom());
+    for (j = 0; j < n; j++) mercatorInto(pts[j], ll[j], crs.projection, crs.transformation, scale, origin);
+  } else {
+    for (j = 0; j < n; j++) { p = map.latLngToLayerPoint(ll[j]); pts[j].x = p.x; pts[j].y = p.y; }
+  }
+  var min = this.rawPx.min, max = this.rawPx.max;
+  min.x = max.x = pts[0].x;
+  min.y = max.y = pts[0].y;
+  for (j = 1; j < n; j++) {
+    p = pts[j];
+    min.x = Math.min(p.x, min.x);
+    max.x = Math.max(p.x, max.x);
+    min.y = Math.min(p.y, min.y);
+    max.y = Math.max(p.y, max.y);
+  }
+  var w = layer._clickTolerance();
+  this.px.min.x = min.x - w;
+  this.px.min.y = min.y - w;
+  this.px.max.x = max.x + w;
+  this.px.max.y = max.y + w;
+  layer._rawPxBounds = this.rawPx;
+  layer._pxBounds = this.px;
+  // Polygon._clipPoints, noClip: the ring when its pixel bounds meet the renderer's (padded by the
+  // stroke weight), else nothing ("M0 0"); then Polyline._simplifyPoints and SVG._updatePoly.
+  var b = layer._renderer._bounds, sw2 = layer.options.weight, px = this.px;
+  if (b && px.min.x <= b.max.x + sw2 && px.max.x >= b.min.x - sw2 && px.min.y <= b.max.y + sw2 && px.max.y >= b.min.y - sw2) {
+    this.simple[0] = L.LineUtil.simplify(pts, layer.options.smoothFactor);
+    layer._rings = layer._parts = this.simple;
+    layer._path.setAttribute("d", L.SVG.pointsToPath(this.simple, true));
+  } else {
+    this.raw[0] = pts;  // (a pan's _simplifyPoints may have replaced it in place)
+    layer._rings = this.raw;
+    layer._parts = [];
+    layer._path.setAttribute("d", "M0 0");
+  }
+};
+
 export function setUpSlider(res) {
   var levels = (res.levels || []).slice().sort(function (a, b) { return a.alt - b.alt; });
   $("slider-toggle-label").textContent = levels.length >= 2 ? "ring at the slider's level" : "interpolated ring";
@@ -80,10 +166,10 @@ export function setUpSlider(res) {
   // A step allocates next to nothing, so it does not bring on the garbage collector: every ring is
   // flattened once here, the blend is written into one scratch array and into the layer's own
   // LatLng objects (Leaflet keeps LatLng instances as they are), and the ring is not clipped to the
-  // view (a few hundred vertices; clipping would copy them four times a step). Chromium's sampling
-  // heap profiler, 360 vertices: 130 kB a step before, 39 kB now, nearly all of it Leaflet's own
-  // projection (a new Point per vertex) and path string; the collections it causes came every ~200
-  // steps and now every ~400-1000 (bench/web_map.py --trace lists them).
+  // view (a few hundred vertices; clipping would copy them four times a step), and it is projected
+  // into Points made once (BlendOutline). Chromium's sampling heap profiler, 360 vertices, the
+  // benchmark's first 200 steps (the JIT cold): 130 kB a step at first, 46 kB with setLatLngs on the
+  // layer's own LatLngs, 22-26 kB now, most of it Leaflet's simplification and the path string.
   var n = rings[0].coords.length;
   var flats = rings.map(function (r) { return flatCoords(r.coords); });
   var cur = new Float64Array(2 * n);
@@ -95,6 +181,7 @@ export function setUpSlider(res) {
   res.slider = layer;
   res.entries.push({ layer: layer, group: "slider", alt: null });
   layer.addTo(state.map);
+  var outline = new BlendOutline(latlngs);
   var last = rings.length - 1;
 
   /** The ring at `alt` into `cur` and `latlngs`, the same blend as geo.js's interpolateRing(). */
@@ -122,7 +209,7 @@ export function setUpSlider(res) {
     var t0 = performance.now();
     var alt = Number(slider.value);
     var r = blend(alt);
-    layer.setLatLngs(latlngs);
+    outline.showOn(layer);
     var area = ringAreaFlat(cur);
     $("altitude-value").textContent = fmtAlt(alt);
     var grid = r.lower.grid || r.upper.grid ? " (the result's fine altitude grid)" : "";
