@@ -255,8 +255,9 @@ def test_level_slider_step_stays_cheap(
     assert record.errors == []
 
 
-# Every level at each of several views (the first; zoomed in, at once and after the idle-time
-# projection; panned; zoomed out; far away, the ring out of view): the slider's path against a
+# Every level at each of several views (the first; zoomed in, at once and after the levels'
+# projection; panned; zoomed out; far away, the ring out of view; back; during an animated zoom and
+# after it): the slider's path against a
 # reference layer given the same LatLngs by Leaflet's own setLatLngs (what a step did before the
 # levels' paths were kept), and the slider's LatLngs for the level.
 LEVEL_VIEWS_JS = """async () => {
@@ -267,14 +268,15 @@ LEVEL_VIEWS_JS = """async () => {
   };
   const options = Object.assign({}, layer.options, { className: 'slider-reference' });
   const ref = L.polygon([[[[0, 0], [0, 1], [1, 1]]]], options).addTo(m);
-  // Until the map stays put over three frames (the result's fitBounds, a phone's folding panel).
+  // Until the map stays put over three frames (the result's fitBounds, a phone's folding panel),
+  // no zoom animation running (setView does nothing during one, and the zoom changes at its end).
   m.stop();
   let last = '', same = 0;
-  for (let i = 0; i < 60 && same < 3; i++) {
+  for (let i = 0; i < 120 && same < 3; i++) {
     await frame();
-    const q = m.getContainer().getBoundingClientRect();
-    const key = [q.left, q.top, q.width, q.height, m.getCenter().lat, m.getCenter().lng, m.getZoom()].join();
-    same = key === last ? same + 1 : 0; last = key;
+    const q = m.getContainer().getBoundingClientRect(), c = m.getCenter();
+    const key = [q.left, q.top, q.width, q.height, c.lat, c.lng, m.getZoom(), m._animatingZoom].join();
+    same = key === last && !m._animatingZoom ? same + 1 : 0; last = key;
   }
   const lo = Number(s.min), step = Number(s.step), k = Math.round((Number(s.max) - lo) / step) + 1;
   const home = m.getCenter(), out = { views: [], latlngs: {} };
@@ -294,12 +296,16 @@ LEVEL_VIEWS_JS = """async () => {
   }
   walk('first');
   await idle(); walk('first, projected');
-  m.setZoom(m.getZoom() + 2, { animate: false }); await frame(); walk('zoomed in');
+  m.setView(m.getCenter(), m.getZoom() + 2, { animate: false }); await frame(); walk('zoomed in');
   await idle(); walk('zoomed in, projected');
   m.panBy([160, -120], { animate: false }); await frame(); walk('panned');
-  m.setZoom(m.getZoom() - 3, { animate: false }); await idle(); walk('zoomed out');
+  m.setView(m.getCenter(), m.getZoom() - 3, { animate: false }); await idle(); walk('zoomed out');
   m.setView([home.lat + 20, home.lng + 40], m.getZoom(), { animate: false }); await frame(); walk('far away');
   m.setView(home, m.getZoom(), { animate: false }); await frame(); walk('back');
+  // A step during an animated zoom (drawn at the zoom it started from), then after it.
+  const zoomed = new Promise(r => m.once('zoomend', r));
+  m.setView(m.getCenter(), m.getZoom() + 1); walk('zooming');
+  await zoomed; await frame(); walk('zoomed, animated');
   ref.remove();
   return out;
 }"""
@@ -314,8 +320,8 @@ def test_level_slider_draws_what_setlatlngs_draws_at_every_view(
     job_id, tube = faces_job
     open_faces(pg, live_server, job_id)
     out = pg.evaluate(LEVEL_VIEWS_JS)
-    assert [v["label"] for v in out["views"]][-1] == "back"
-    assert len({v["zoom"] for v in out["views"]}) == 3, out["views"]
+    assert [v["label"] for v in out["views"]][-3:] == ["back", "zooming", "zoomed, animated"]
+    assert len({v["zoom"] for v in out["views"]}) == 3, [(v["label"], v["zoom"]) for v in out["views"]]
     for view in out["views"]:
         assert view["mismatches"] == [], view
     # Drawn where it is in view (zoomed in on a phone some levels are not), nothing when none is.

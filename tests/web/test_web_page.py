@@ -362,22 +362,23 @@ def test_basemap_comes_from_the_configured_tile_url_only(
 
 
 # The blended ring at many slider positions and several views (the first; zoomed in; panned; zoomed
-# out; far away, the ring out of view): the slider's path, pixel bounds and LatLng bounds against a
-# reference layer given the same LatLngs by Leaflet's own setLatLngs (what a step did before the
-# blend was projected into the layer's own Points).
+# out; far away, the ring out of view; back; during an animated zoom and after it): the slider's
+# path, pixel bounds and LatLng bounds against a reference layer given the same LatLngs by
+# Leaflet's own setLatLngs (what a step did before the blend was projected into Points of its own).
 BLEND_VIEWS_JS = """async () => {
   const m = TubesApp.state.map, layer = TubesApp.state.result.slider, s = document.getElementById('altitude-slider');
   const frame = () => new Promise(r => requestAnimationFrame(r));
   const options = Object.assign({}, layer.options, { className: 'slider-reference' });
   const ref = L.polygon([[0, 0], [0, 1], [1, 1]], options).addTo(m);
-  // Until the map stays put over three frames (the result's fitBounds, a phone's folding panel).
+  // Until the map stays put over three frames (the result's fitBounds, a phone's folding panel),
+  // no zoom animation running (setView does nothing during one, and the zoom changes at its end).
   m.stop();
   let last = '', same = 0;
-  for (let i = 0; i < 60 && same < 3; i++) {
+  for (let i = 0; i < 120 && same < 3; i++) {
     await frame();
-    const q = m.getContainer().getBoundingClientRect();
-    const key = [q.left, q.top, q.width, q.height, m.getCenter().lat, m.getCenter().lng, m.getZoom()].join();
-    same = key === last ? same + 1 : 0; last = key;
+    const q = m.getContainer().getBoundingClientRect(), c = m.getCenter();
+    const key = [q.left, q.top, q.width, q.height, c.lat, c.lng, m.getZoom(), m._animatingZoom].join();
+    same = key === last && !m._animatingZoom ? same + 1 : 0; last = key;
   }
   const lo = Number(s.min), hi = Number(s.max), home = m.getCenter(), views = [];
   const box = b => b ? [b.min.x, b.min.y, b.max.x, b.max.y].join() : null;
@@ -397,11 +398,15 @@ BLEND_VIEWS_JS = """async () => {
     views.push(view);
   }
   walk('first');
-  m.setZoom(m.getZoom() + 2, { animate: false }); await frame(); walk('zoomed in');
+  m.setView(m.getCenter(), m.getZoom() + 2, { animate: false }); await frame(); walk('zoomed in');
   m.panBy([160, -120], { animate: false }); await frame(); walk('panned');
-  m.setZoom(m.getZoom() - 3, { animate: false }); await frame(); walk('zoomed out');
+  m.setView(m.getCenter(), m.getZoom() - 3, { animate: false }); await frame(); walk('zoomed out');
   m.setView([home.lat + 20, home.lng + 40], m.getZoom(), { animate: false }); await frame(); walk('far away');
   m.setView(home, m.getZoom(), { animate: false }); await frame(); walk('back');
+  // A step during an animated zoom (drawn at the zoom it started from), then after it.
+  const zoomed = new Promise(r => m.once('zoomend', r));
+  m.setView(m.getCenter(), m.getZoom() + 1); walk('zooming');
+  await zoomed; await frame(); walk('zoomed, animated');
   ref.remove();
   return views;
 }"""
@@ -414,7 +419,8 @@ def test_slider_blend_draws_what_setlatlngs_draws_at_every_view(
     open_job(pg, live_server, seeded.finished)
     pg.wait_for_selector("path.tube-slider-ring")
     views = pg.evaluate(BLEND_VIEWS_JS)
-    assert [v["label"] for v in views] == ["first", "zoomed in", "panned", "zoomed out", "far away", "back"]
+    labels = ["first", "zoomed in", "panned", "zoomed out", "far away", "back", "zooming", "zoomed, animated"]
+    assert [v["label"] for v in views] == labels
     assert len({v["zoom"] for v in views}) == 3, views
     for view in views:
         assert view["mismatches"] == [], view

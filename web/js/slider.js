@@ -58,8 +58,8 @@ function sliderRings(res) {
  * (Leaflet 1.9: Polyline._setLatLngs, _project, Polygon._clipPoints with noClip, _simplifyPoints,
  * SVG pointsToPath), but into objects made once here (the layer's LatLngs wrapper and bounds, one
  * Point per vertex, the pixel bounds), projecting with Leaflet's own arithmetic (Web Mercator,
- * map.latLngToLayerPoint's rounding), so that a step leaves next to no garbage: the simplified
- * ring's arrays and the path string.
+ * map.latLngToLayerPoint's rounding) and simplifying in scratch arrays, so that a step leaves next
+ * to no garbage: the simplified ring's one array and the path string.
  */
 function BlendOutline(latlngs) {
   this.latlngs = latlngs;        // the blend writes into these LatLngs
@@ -70,7 +70,47 @@ function BlendOutline(latlngs) {
   this.simple = [null];
   this.rawPx = L.bounds(L.point(0, 0), L.point(0, 0));
   this.px = L.bounds(L.point(0, 0), L.point(0, 0));
+  this.kept = new Int32Array(latlngs.length);     // the simplification's scratch: indices into pts
+  this.markers = new Uint8Array(latlngs.length);
 }
+
+/**
+ * L.LineUtil.simplify(this.pts, tolerance) (Leaflet 1.9): the same radial-distance reduction, then
+ * the same Douglas-Peucker recursion with Leaflet's own segment distance, on indices in the scratch
+ * arrays, so that only the result is a new array (of the same Points, as Leaflet's is).
+ */
+BlendOutline.prototype.simplify = function (tolerance) {
+  var pts = this.pts, n = pts.length, kept = this.kept, markers = this.markers, m = 0, prev = 0, i, dx, dy;
+  if (!tolerance || !n) return pts.slice();
+  var sq = tolerance * tolerance;
+  kept[m++] = 0;
+  for (i = 1; i < n; i++) {
+    dx = pts[prev].x - pts[i].x;
+    dy = pts[prev].y - pts[i].y;
+    if (dx * dx + dy * dy > sq) { kept[m++] = i; prev = i; }
+  }
+  if (prev < n - 1) kept[m++] = n - 1;
+  markers.fill(0, 0, m);
+  markers[0] = markers[m - 1] = 1;
+  var segment = L.LineUtil._sqClosestPointOnSegment;
+  (function step(first, last) {
+    var max = 0, index, d;
+    for (var j = first + 1; j <= last - 1; j++) {
+      d = segment(pts[kept[j]], pts[kept[first]], pts[kept[last]], true);
+      if (d > max) { index = j; max = d; }
+    }
+    if (max > sq) {
+      markers[index] = 1;
+      step(first, index);
+      step(index, last);
+    }
+  })(0, m - 1);
+  var count = 0;
+  for (i = 0; i < m; i++) count += markers[i];
+  var out = new Array(count);
+  for (i = 0, count = 0; i < m; i++) if (markers[i]) out[count++] = pts[kept[i]];
+  return out;
+};
 
 /** map.latLngToLayerPoint(latlng) into `out`: the same operations in the same order, for Web Mercator. */
 function mercatorInto(out, ll, proj, tr, scale, origin) {
@@ -128,7 +168,7 @@ BlendOutline.prototype.showOn = function (layer) {
   // stroke weight), else nothing ("M0 0"); then Polyline._simplifyPoints and SVG._updatePoly.
   var b = layer._renderer._bounds, sw2 = layer.options.weight, px = this.px;
   if (b && px.min.x <= b.max.x + sw2 && px.max.x >= b.min.x - sw2 && px.min.y <= b.max.y + sw2 && px.max.y >= b.min.y - sw2) {
-    this.simple[0] = L.LineUtil.simplify(pts, layer.options.smoothFactor);
+    this.simple[0] = this.simplify(layer.options.smoothFactor);
     layer._rings = layer._parts = this.simple;
     layer._path.setAttribute("d", L.SVG.pointsToPath(this.simple, true));
   } else {
@@ -169,7 +209,8 @@ export function setUpSlider(res) {
   // view (a few hundred vertices; clipping would copy them four times a step), and it is projected
   // into Points made once (BlendOutline). Chromium's sampling heap profiler, 360 vertices, the
   // benchmark's first 200 steps (the JIT cold): 130 kB a step at first, 46 kB with setLatLngs on the
-  // layer's own LatLngs, 22-26 kB now, most of it Leaflet's simplification and the path string.
+  // layer's own LatLngs, 14 kB now: the path string, the simplified ring, and numbers the cold code
+  // boxes.
   var n = rings[0].coords.length;
   var flats = rings.map(function (r) { return flatCoords(r.coords); });
   var cur = new Float64Array(2 * n);
