@@ -257,7 +257,7 @@ def test_level_slider_step_stays_cheap(
 
 # Every level at each of several views (the first; zoomed in, at once and after the levels'
 # projection; panned; zoomed out; far away, the ring out of view; back; during an animated zoom and
-# after it): the slider's path against a
+# after it; after the slider's toggle took it off the map and back): the slider's path against a
 # reference layer given the same LatLngs by Leaflet's own setLatLngs (what a step did before the
 # levels' paths were kept), and the slider's LatLngs for the level.
 LEVEL_VIEWS_JS = """async () => {
@@ -306,6 +306,14 @@ LEVEL_VIEWS_JS = """async () => {
   const zoomed = new Promise(r => m.once('zoomend', r));
   m.setView(m.getCenter(), m.getZoom() + 1); walk('zooming');
   await zoomed; await frame(); walk('zoomed, animated');
+  // Off the map (its toggle) while the view changes and the slider moves, then on again.
+  const toggle = document.getElementById('toggle-slider');
+  toggle.click();
+  m.setView(m.getCenter(), m.getZoom() - 1, { animate: false });
+  s.value = String(lo + step * 3);
+  s.dispatchEvent(new Event('input'));
+  toggle.click();
+  await frame(); walk('toggled');
   ref.remove();
   return out;
 }"""
@@ -320,7 +328,7 @@ def test_level_slider_draws_what_setlatlngs_draws_at_every_view(
     job_id, tube = faces_job
     open_faces(pg, live_server, job_id)
     out = pg.evaluate(LEVEL_VIEWS_JS)
-    assert [v["label"] for v in out["views"]][-3:] == ["back", "zooming", "zoomed, animated"]
+    assert [v["label"] for v in out["views"]][-4:] == ["back", "zooming", "zoomed, animated", "toggled"]
     assert len({v["zoom"] for v in out["views"]}) == 3, [(v["label"], v["zoom"]) for v in out["views"]]
     for view in out["views"]:
         assert view["mismatches"] == [], view

@@ -473,12 +473,11 @@ function setUpLevelSlider(res, levels) {
     pending = true;
     requestAnimationFrame(function () { setTimeout(warm, 0); });
   }
-  function onView() {
-    if (res.cancelled) { state.map.off("zoomend viewreset", onView); return; }
-    schedule();
-  }
-  state.map.on("zoomend viewreset", onView);
-  layer.on("add", schedule);  // back on the map after its toggle: the view may have changed meanwhile
+  // While the layer is on the map (its toggle, a new result removes it): back on it, the view may
+  // have changed meanwhile.
+  state.map.on("zoomend viewreset", schedule);
+  layer.on("add", function () { state.map.on("zoomend viewreset", schedule); schedule(); });
+  layer.on("remove", function () { state.map.off("zoomend viewreset", schedule); });
 
   function update() {
     var t0 = performance.now();
