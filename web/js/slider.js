@@ -166,8 +166,8 @@ BlendOutline.prototype.showOn = function (layer) {
   layer._pxBounds = this.px;
   // Polygon._clipPoints, noClip: the ring when its pixel bounds meet the renderer's (padded by the
   // stroke weight), else nothing ("M0 0"); then Polyline._simplifyPoints and SVG._updatePoly.
-  var b = layer._renderer._bounds, sw2 = layer.options.weight, px = this.px;
-  if (b && px.min.x <= b.max.x + sw2 && px.max.x >= b.min.x - sw2 && px.min.y <= b.max.y + sw2 && px.max.y >= b.min.y - sw2) {
+  var b = layer._renderer._bounds, wt = layer.options.weight, px = this.px;
+  if (b && px.min.x <= b.max.x + wt && px.max.x >= b.min.x - wt && px.min.y <= b.max.y + wt && px.max.y >= b.min.y - wt) {
     this.simple[0] = this.simplify(layer.options.smoothFactor);
     layer._rings = layer._parts = this.simple;
     layer._path.setAttribute("d", L.SVG.pointsToPath(this.simple, true));
