@@ -53,6 +53,132 @@ function sliderRings(res) {
   return Array.from(byAlt.values()).sort(function (a, b) { return a.alt - b.alt; });
 }
 
+/**
+ * The blended ring's outline on its layer, redrawn in place: what layer.setLatLngs(latlngs) does
+ * (Leaflet 1.9: Polyline._setLatLngs, _project, Polygon._clipPoints with noClip, _simplifyPoints,
+ * SVG pointsToPath), but into objects made once here (the layer's LatLngs wrapper and bounds, one
+ * Point per vertex, the pixel bounds), projecting with Leaflet's own arithmetic (Web Mercator,
+ * map.latLngToLayerPoint's rounding) and simplifying in scratch arrays, so that a step leaves next
+ * to no garbage: the simplified ring's one array and the path string.
+ */
+function BlendOutline(latlngs) {
+  this.latlngs = latlngs;        // the blend writes into these LatLngs
+  this.wrapped = [latlngs];      // Polygon._setLatLngs nests a flat ring
+  this.bounds = L.latLngBounds(latlngs);
+  this.pts = latlngs.map(function () { return L.point(0, 0); });
+  this.raw = [this.pts];
+  this.simple = [null];
+  this.rawPx = L.bounds(L.point(0, 0), L.point(0, 0));
+  this.px = L.bounds(L.point(0, 0), L.point(0, 0));
+  this.kept = new Int32Array(latlngs.length);     // the simplification's scratch: indices into pts
+  this.markers = new Uint8Array(latlngs.length);
+}
+
+/**
+ * L.LineUtil.simplify(this.pts, tolerance) (Leaflet 1.9): the same radial-distance reduction, then
+ * the same Douglas-Peucker recursion with Leaflet's own segment distance, on indices in the scratch
+ * arrays, so that only the result is a new array (of the same Points, as Leaflet's is).
+ */
+BlendOutline.prototype.simplify = function (tolerance) {
+  var pts = this.pts, n = pts.length, kept = this.kept, markers = this.markers, m = 0, prev = 0, i, dx, dy;
+  if (!tolerance || !n) return pts.slice();
+  var sq = tolerance * tolerance;
+  kept[m++] = 0;
+  for (i = 1; i < n; i++) {
+    dx = pts[prev].x - pts[i].x;
+    dy = pts[prev].y - pts[i].y;
+    if (dx * dx + dy * dy > sq) { kept[m++] = i; prev = i; }
+  }
+  if (prev < n - 1) kept[m++] = n - 1;
+  markers.fill(0, 0, m);
+  markers[0] = markers[m - 1] = 1;
+  var segment = L.LineUtil._sqClosestPointOnSegment;
+  (function step(first, last) {
+    var max = 0, index, d;
+    for (var j = first + 1; j <= last - 1; j++) {
+      d = segment(pts[kept[j]], pts[kept[first]], pts[kept[last]], true);
+      if (d > max) { index = j; max = d; }
+    }
+    if (max > sq) {
+      markers[index] = 1;
+      step(first, index);
+      step(index, last);
+    }
+  })(0, m - 1);
+  var count = 0;
+  for (i = 0; i < m; i++) count += markers[i];
+  var out = new Array(count);
+  for (i = 0, count = 0; i < m; i++) if (markers[i]) out[count++] = pts[kept[i]];
+  return out;
+};
+
+/** map.latLngToLayerPoint(latlng) into `out`: the same operations in the same order, for Web Mercator. */
+function mercatorInto(out, ll, proj, tr, scale, origin) {
+  var d = Math.PI / 180, max = proj.MAX_LATITUDE, lat = Math.max(Math.min(max, ll.lat), -max), sin = Math.sin(lat * d);
+  var x = proj.R * ll.lng * d, y = proj.R * Math.log((1 + sin) / (1 - sin)) / 2;
+  x = scale * (tr._a * x + tr._b);
+  y = scale * (tr._c * y + tr._d);
+  out.x = Math.round(x) - origin.x;
+  out.y = Math.round(y) - origin.y;
+}
+
+BlendOutline.prototype.showOn = function (layer) {
+  var ll = this.latlngs, n = ll.length, map = layer._map;
+  // Polygon._convertLatLngs drops a last vertex equal to the first: a blend never makes one, but
+  // should it, Leaflet's own setLatLngs draws it.
+  if (n < 3 || ll[0].equals(ll[n - 1])) { layer.setLatLngs(ll); return; }
+  var sw = this.bounds._southWest, ne = this.bounds._northEast, j, p;
+  sw.lat = ne.lat = ll[0].lat;
+  sw.lng = ne.lng = ll[0].lng;
+  for (j = 1; j < n; j++) {
+    p = ll[j];
+    sw.lat = Math.min(p.lat, sw.lat);
+    sw.lng = Math.min(p.lng, sw.lng);
+    ne.lat = Math.max(p.lat, ne.lat);
+    ne.lng = Math.max(p.lng, ne.lng);
+  }
+  layer._latlngs = this.wrapped;
+  layer._bounds = this.bounds;
+  if (!map || !layer._path) return;  // off the map (its toggle): Leaflet projects it when it is added again
+  var crs = map.options.crs, pts = this.pts, origin = map.getPixelOrigin();
+  if (crs.projection === L.Projection.SphericalMercator && crs.transformation && crs.transformation._a !== undefined) {
+    var scale = crs.scale(map.getZoom());
+    for (j = 0; j < n; j++) mercatorInto(pts[j], ll[j], crs.projection, crs.transformation, scale, origin);
+  } else {
+    for (j = 0; j < n; j++) { p = map.latLngToLayerPoint(ll[j]); pts[j].x = p.x; pts[j].y = p.y; }
+  }
+  var min = this.rawPx.min, max = this.rawPx.max;
+  min.x = max.x = pts[0].x;
+  min.y = max.y = pts[0].y;
+  for (j = 1; j < n; j++) {
+    p = pts[j];
+    min.x = Math.min(p.x, min.x);
+    max.x = Math.max(p.x, max.x);
+    min.y = Math.min(p.y, min.y);
+    max.y = Math.max(p.y, max.y);
+  }
+  var w = layer._clickTolerance();
+  this.px.min.x = min.x - w;
+  this.px.min.y = min.y - w;
+  this.px.max.x = max.x + w;
+  this.px.max.y = max.y + w;
+  layer._rawPxBounds = this.rawPx;
+  layer._pxBounds = this.px;
+  // Polygon._clipPoints, noClip: the ring when its pixel bounds meet the renderer's (padded by the
+  // stroke weight), else nothing ("M0 0"); then Polyline._simplifyPoints and SVG._updatePoly.
+  var b = layer._renderer._bounds, wt = layer.options.weight, px = this.px;
+  if (b && px.min.x <= b.max.x + wt && px.max.x >= b.min.x - wt && px.min.y <= b.max.y + wt && px.max.y >= b.min.y - wt) {
+    this.simple[0] = this.simplify(layer.options.smoothFactor);
+    layer._rings = layer._parts = this.simple;
+    layer._path.setAttribute("d", L.SVG.pointsToPath(this.simple, true));
+  } else {
+    this.raw[0] = pts;  // (a pan's _simplifyPoints may have replaced it in place)
+    layer._rings = this.raw;
+    layer._parts = [];
+    layer._path.setAttribute("d", "M0 0");
+  }
+};
+
 export function setUpSlider(res) {
   var levels = (res.levels || []).slice().sort(function (a, b) { return a.alt - b.alt; });
   $("slider-toggle-label").textContent = levels.length >= 2 ? "ring at the slider's level" : "interpolated ring";
@@ -80,10 +206,11 @@ export function setUpSlider(res) {
   // A step allocates next to nothing, so it does not bring on the garbage collector: every ring is
   // flattened once here, the blend is written into one scratch array and into the layer's own
   // LatLng objects (Leaflet keeps LatLng instances as they are), and the ring is not clipped to the
-  // view (a few hundred vertices; clipping would copy them four times a step). Chromium's sampling
-  // heap profiler, 360 vertices: 130 kB a step before, 39 kB now, nearly all of it Leaflet's own
-  // projection (a new Point per vertex) and path string; the collections it causes came every ~200
-  // steps and now every ~400-1000 (bench/web_map.py --trace lists them).
+  // view (a few hundred vertices; clipping would copy them four times a step), and it is projected
+  // into Points made once (BlendOutline). Chromium's sampling heap profiler, 360 vertices, the
+  // benchmark's first 200 steps (the JIT cold): 130 kB a step at first, 46 kB with setLatLngs on the
+  // layer's own LatLngs, 14 kB now: the path string, the simplified ring, and numbers the cold code
+  // boxes.
   var n = rings[0].coords.length;
   var flats = rings.map(function (r) { return flatCoords(r.coords); });
   var cur = new Float64Array(2 * n);
@@ -95,6 +222,7 @@ export function setUpSlider(res) {
   res.slider = layer;
   res.entries.push({ layer: layer, group: "slider", alt: null });
   layer.addTo(state.map);
+  var outline = new BlendOutline(latlngs);
   var last = rings.length - 1;
 
   /** The ring at `alt` into `cur` and `latlngs`, the same blend as geo.js's interpolateRing(). */
@@ -122,7 +250,7 @@ export function setUpSlider(res) {
     var t0 = performance.now();
     var alt = Number(slider.value);
     var r = blend(alt);
-    layer.setLatLngs(latlngs);
+    outline.showOn(layer);
     var area = ringAreaFlat(cur);
     $("altitude-value").textContent = fmtAlt(alt);
     var grid = r.lower.grid || r.upper.grid ? " (the result's fine altitude grid)" : "";
@@ -183,16 +311,110 @@ function crossingAt(res, alt) {
 }
 
 /**
+ * One level's outline as Leaflet draws it at the map's current view, the steps of layer.setLatLngs()
+ * (Leaflet 1.9: Polyline._setLatLngs, _project, Polygon._clipPoints with noClip, _simplifyPoints,
+ * SVG pointsToPath) run once and kept, so that showing the level again at this view only swaps them
+ * in: no projection, no new Points, no path string, nothing for the garbage collector.
+ */
+function LevelPath(latlngs) {
+  this.latlngs = latlngs;  // [[exterior, hole, ...], ...] of LatLngs
+  this.converted = null;   // the layer's _latlngs and _bounds for them (as _setLatLngs makes them)
+  this.bounds = null;
+  this.zoom = null;        // the view it was projected at: zoom and pixel origin
+  this.ox = null;
+  this.oy = null;
+}
+
+/** Leaflet's _setLatLngs for these LatLngs, on `layer` (kept: a LatLng outline does not depend on the view). */
+LevelPath.prototype.convert = function (layer) {
+  if (!this.converted) {
+    layer._setLatLngs(this.latlngs);
+    this.converted = layer._latlngs;
+    this.bounds = layer._bounds;
+  }
+};
+
+LevelPath.prototype.current = function (map) {
+  var o = map.getPixelOrigin();
+  return this.zoom === map.getZoom() && this.ox === o.x && this.oy === o.y;
+};
+
+/** Project at the map's current view: Polyline._project (rings and pixel bounds), then the simplified rings and their path. */
+LevelPath.prototype.project = function (layer) {
+  var map = layer._map, raw = [], px = L.bounds([]), tol = layer.options.smoothFactor;
+  this.converted.forEach(function (poly) {
+    poly.forEach(function (ring) {
+      var pts = new Array(ring.length);
+      for (var i = 0; i < ring.length; i++) { pts[i] = map.latLngToLayerPoint(ring[i]); px.extend(pts[i]); }
+      raw.push(pts);
+    });
+  });
+  this.raw = raw;
+  if (this.bounds.isValid() && px.isValid()) {
+    var w = layer._clickTolerance();
+    this.rawPx = px;
+    this.px = L.bounds(px.min.subtract([w, w]), px.max.add([w, w]));
+  } else {
+    this.rawPx = this.px = null;  // Leaflet keeps the layer's previous ones; nothing is drawn either way
+  }
+  this.simple = raw.map(function (pts) { return L.LineUtil.simplify(pts, tol); });
+  this.path = L.SVG.pointsToPath(this.simple, true);
+  var o = map.getPixelOrigin();
+  this.zoom = map.getZoom();
+  this.ox = o.x;
+  this.oy = o.y;
+};
+
+/**
+ * Show this level on `layer`, leaving the layer as setLatLngs() would: its LatLngs and bounds, and
+ * on the map its projected rings, pixel bounds, parts and SVG path, so that Leaflet's own redraws
+ * (a pan's, a zoom's) carry on from them. The rings are the layer's own copies of the outer arrays:
+ * Leaflet's _simplifyPoints replaces their elements in place.
+ */
+LevelPath.prototype.showOn = function (layer) {
+  this.convert(layer);
+  layer._latlngs = this.converted;
+  layer._bounds = this.bounds;
+  var map = layer._map;
+  if (!map || !layer._path) return;  // off the map (its toggle): Leaflet projects it when it is added again
+  if (!this.current(map)) this.project(layer);
+  if (this.px) {
+    layer._rawPxBounds = this.rawPx;
+    layer._pxBounds = this.px;
+  }
+  // Polygon._clipPoints, noClip: the rings when the outline's pixel bounds meet the renderer's
+  // (padded by the stroke weight), else nothing ("M0 0").
+  var b = layer._renderer._bounds, w = layer.options.weight, px = layer._pxBounds;
+  if (px && b && px.min.x <= b.max.x + w && px.max.x >= b.min.x - w && px.min.y <= b.max.y + w && px.max.y >= b.min.y - w) {
+    layer._rings = layer._parts = this.simple.slice();
+    layer._path.setAttribute("d", this.path);
+  } else {
+    layer._rings = this.raw.slice();
+    layer._parts = [];
+    layer._path.setAttribute("d", "M0 0");
+  }
+};
+
+/** `node`'s text, written only when it changes (the page's own last write is `last`); returns the text. */
+function writeText(node, text, last) {
+  if (text !== last) node.textContent = text;
+  return text;
+}
+
+/**
  * The faces method's path: the slider shows the engine's region at the level nearest its value.
- * A step costs a lookup and one setLatLngs on the one layer: every level's Leaflet LatLngs (as a
- * MultiPolygon, [[exterior, hole, ...], ...], whatever the feature's type, so the layer's nesting
- * never changes), its text and its crossing time are made once here.
+ * Every level's Leaflet LatLngs (as a MultiPolygon, [[exterior, hole, ...], ...], whatever the
+ * feature's type, so the layer's nesting never changes), its texts and its crossing time are made
+ * once here; its projected outline and SVG path once per view (LevelPath), just after the result
+ * is drawn and again after a zoom, or at the first step that needs it. A step then swaps the
+ * level's outline into the one layer and writes the texts that changed: it allocates next to
+ * nothing, so it neither brings on a garbage collection nor pays for one.
  */
 function setUpLevelSlider(res, levels) {
-  var slider = $("altitude-slider"), info = $("slider-info"), toggle = $("toggle-slider");
+  var slider = $("altitude-slider"), info = $("slider-info"), toggle = $("toggle-slider"), value = $("altitude-value");
   slider.disabled = false;
   toggle.disabled = false;
-  $("altitude-value").textContent = "";
+  value.textContent = "";
   var low = levels[0].alt, high = levels[levels.length - 1].alt, spacing = spacingOf(levels);
   slider.min = String(low);
   slider.max = String(high);
@@ -206,40 +428,73 @@ function setUpLevelSlider(res, levels) {
     var tn = crossingAt(res, lv.alt);
     var size = "Ring area " + fmtArea(lv.area) + ", radius ≈ " + fmtDistance(equivalentRadius(lv.area)) + " (equal area), " +
       fmtShape(lv.parts, lv.holes);
+    var when = tn !== null ? " Nominal crossing " + fmtT(tn) + "." : "";
+    var tail = (lv.computed ? " (a job altitude; " + grid + ")." : " (" + grid + ").") + when;
     return {
       level: lv,
-      latlngs: lv.polys.map(function (poly) { return poly.map(function (ring) { return ring.map(function (q) { return L.latLng(q[1], q[0]); }); }); }),
+      outline: new LevelPath(lv.polys.map(function (poly) { return poly.map(function (ring) { return ring.map(function (q) { return L.latLng(q[1], q[0]); }); }); })),
+      value: fmtAlt(lv.alt),
       size: size,
-      when: tn !== null ? " Nominal crossing " + fmtT(tn) + "." : "",
+      tail: tail,
+      // The text on the level itself; between levels (uneven ones) it also says the slider's altitude.
+      info: size + ", traced at " + fmtAlt(lv.alt) + tail,
       tooltip: "<b>" + fmtAlt(lv.alt) + "</b> (traced" + (lv.computed ? ", a job altitude" : "") + ")<br>area " + fmtArea(lv.area) +
         "<br>" + fmtShape(lv.parts, lv.holes) + (tn !== null ? "<br>nominal crossing " + fmtT(tn) : ""),
     };
   });
-  var layer = L.polygon(drawn[0].latlngs, {
+  var layer = L.polygon(drawn[0].outline.latlngs, {
     color: PALETTES.accents.slider, weight: 3, fill: false, dashArray: "8 5", className: "tube-slider-ring", noClip: true,
   });
   layer.bindTooltip("", { sticky: true });
   res.slider = layer;
   res.entries.push({ layer: layer, group: "slider", alt: null });
   layer.addTo(state.map);
-  var shown = -1;
+  var shown = -1, lastValue = "", lastInfo = "";
+
+  // Project every level not yet projected at this view: once the result is on the screen (a task
+  // after its first frame: 17 levels of a few hundred vertices take a few ms) and again after every
+  // zoom or view reset (a pan keeps the projection). A step that comes first projects its own level.
+  var pending = false;
+  function warm() {
+    pending = false;
+    if (res.cancelled || !layer._map) return;
+    for (var k = 0; k < drawn.length; k++) {
+      var o = drawn[k].outline;
+      if (o.current(state.map)) continue;
+      var keep = [layer._latlngs, layer._bounds];
+      o.convert(layer);
+      o.project(layer);
+      layer._latlngs = keep[0];  // convert() may have run _setLatLngs: the layer keeps its own level
+      layer._bounds = keep[1];
+    }
+  }
+  function schedule() {
+    if (pending) return;
+    pending = true;
+    requestAnimationFrame(function () { setTimeout(warm, 0); });
+  }
+  // While the layer is on the map (its toggle, a new result removes it): back on it, the view may
+  // have changed meanwhile.
+  state.map.on("zoomend viewreset", schedule);
+  layer.on("add", function () { state.map.on("zoomend viewreset", schedule); schedule(); });
+  layer.on("remove", function () { state.map.off("zoomend viewreset", schedule); });
 
   function update() {
     var t0 = performance.now();
     var alt = Number(slider.value), k = nearestLevel(levels, alt), d = drawn[k], lv = d.level;
     if (k !== shown) {  // a position that picks the level already drawn redraws nothing but the text
-      layer.setLatLngs(d.latlngs);
+      d.outline.showOn(layer);
       layer.setTooltipContent(d.tooltip);
       shown = k;
     }
-    $("altitude-value").textContent = fmtAlt(lv.alt);
+    lastValue = writeText(value, d.value, lastValue);
     // On a level (to within rounding: a step of 437.5 m, say): its altitude; else which level it shows.
     var onLevel = Math.abs(lv.alt - alt) < 0.5;
-    var where = onLevel ? "traced at " + fmtAlt(lv.alt) : "the level nearest " + fmtAlt(alt) + ", traced at " + fmtAlt(lv.alt);
-    info.textContent = d.size + ", " + where + (lv.computed ? " (a job altitude; " + grid + ")." : " (" + grid + ").") + d.when;
+    lastInfo = writeText(info, onLevel ? d.info : d.size + ", the level nearest " + fmtAlt(alt) + ", traced at " + d.value + d.tail, lastInfo);
     state.timings.slider.push(performance.now() - t0);
     if (state.timings.slider.length > 1000) state.timings.slider.shift();
   }
   slider.oninput = update;
   update();
+  schedule();
 }
