@@ -30,16 +30,28 @@ def show_panel(pg: Any, shown: bool) -> None:
 
 
 def hover_tooltip(pg: Any, selector: str, nth: int = 0) -> str:
-    """Hover the middle of an element's box (or tap it on a touch screen); return the tooltip text."""
-    box = pg.locator(selector).nth(nth).bounding_box()
-    assert box is not None, selector
-    x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
-    if pg.evaluate("navigator.maxTouchPoints > 0"):
-        pg.touchscreen.tap(x, y)
-    else:
-        pg.mouse.move(x - 2, y)
-        pg.mouse.move(x, y)
-    return str(pg.wait_for_selector(".leaflet-tooltip").inner_text())
+    """Hover the middle of an element's box (or tap it on a touch screen); return the tooltip text.
+
+    The box is read again for each try: on a loaded machine the view may still be settling (a
+    fitted zoom's animation) when the first box is read, and the element then moves from under
+    the pointer.
+    """
+    from playwright.sync_api import TimeoutError as PlaywrightTimeout
+
+    for attempt in range(4):
+        box = pg.locator(selector).nth(nth).bounding_box()
+        assert box is not None, selector
+        x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+        if pg.evaluate("navigator.maxTouchPoints > 0"):
+            pg.touchscreen.tap(x, y)
+        else:
+            pg.mouse.move(x - 2, y)
+            pg.mouse.move(x, y)
+        try:
+            return str(pg.wait_for_selector(".leaflet-tooltip", timeout=5000 if attempt < 3 else 30000).inner_text())
+        except PlaywrightTimeout:
+            pg.mouse.move(0, 0)
+    raise AssertionError(f"no tooltip over {selector}")
 
 
 def test_simulate_draws_the_track_with_ticks_and_the_landing_on_the_ground(

@@ -142,7 +142,9 @@ def test_click_copies_the_point_and_says_which_rings_hold_it(
         popup = pg.wait_for_selector(".copy-popup").inner_text()
         clip = pg.evaluate("navigator.clipboard.readText()")
         c_lat, c_lon = (float(v) for v in clip.split(","))
-        assert c_lat == pytest.approx(lat, abs=5e-4) and c_lon == pytest.approx(lon, abs=5e-4)
+        # To within the pixel the click landed on, at the zoom the view fitted (as the cursor test).
+        px_lat, px_lon = (abs(a - b) for a, b in zip(latlng_at(pg, x + 1, y + 1), latlng_at(pg, x, y), strict=True))
+        assert c_lat == pytest.approx(lat, abs=max(5e-4, px_lat)) and c_lon == pytest.approx(lon, abs=max(5e-4, px_lon))
         assert popup.startswith("Copied")
         inside = sorted(
             f["properties"]["altitude_m"]
