@@ -17,7 +17,7 @@ import uuid
 from typing import Any
 
 import pytest
-from web_support import ARTIFACTS, LiveServer, PageRecord, screenshot
+from web_support import ARTIFACTS, SETTLE_MAP_JS, LiveServer, PageRecord, screenshot
 from web_synthetic import M_PER_DEG_LAT, ORIGIN_LAT, ORIGIN_LON, faces_tube
 
 pytestmark = pytest.mark.timeout(120)
@@ -268,16 +268,7 @@ LEVEL_VIEWS_JS = """async () => {
   };
   const options = Object.assign({}, layer.options, { className: 'slider-reference' });
   const ref = L.polygon([[[[0, 0], [0, 1], [1, 1]]]], options).addTo(m);
-  // Until the map stays put over three frames (the result's fitBounds, a phone's folding panel),
-  // no zoom animation running (setView does nothing during one, and the zoom changes at its end).
-  m.stop();
-  let last = '', same = 0;
-  for (let i = 0; i < 120 && same < 3; i++) {
-    await frame();
-    const q = m.getContainer().getBoundingClientRect(), c = m.getCenter();
-    const key = [q.left, q.top, q.width, q.height, c.lat, c.lng, m.getZoom(), m._animatingZoom].join();
-    same = key === last && !m._animatingZoom ? same + 1 : 0; last = key;
-  }
+""" + SETTLE_MAP_JS + """
   const lo = Number(s.min), step = Number(s.step), k = Math.round((Number(s.max) - lo) / step) + 1;
   const home = m.getCenter(), out = { views: [], latlngs: {} };
   function walk(label) {

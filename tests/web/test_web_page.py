@@ -10,7 +10,7 @@ from typing import Any
 
 import httpx
 import pytest
-from web_support import API_KEY, LiveServer, PageRecord, SeededJobs, screenshot
+from web_support import API_KEY, SETTLE_MAP_JS, LiveServer, PageRecord, SeededJobs, screenshot
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -370,16 +370,7 @@ BLEND_VIEWS_JS = """async () => {
   const frame = () => new Promise(r => requestAnimationFrame(r));
   const options = Object.assign({}, layer.options, { className: 'slider-reference' });
   const ref = L.polygon([[0, 0], [0, 1], [1, 1]], options).addTo(m);
-  // Until the map stays put over three frames (the result's fitBounds, a phone's folding panel),
-  // no zoom animation running (setView does nothing during one, and the zoom changes at its end).
-  m.stop();
-  let last = '', same = 0;
-  for (let i = 0; i < 120 && same < 3; i++) {
-    await frame();
-    const q = m.getContainer().getBoundingClientRect(), c = m.getCenter();
-    const key = [q.left, q.top, q.width, q.height, c.lat, c.lng, m.getZoom(), m._animatingZoom].join();
-    same = key === last && !m._animatingZoom ? same + 1 : 0; last = key;
-  }
+""" + SETTLE_MAP_JS + """
   const lo = Number(s.min), hi = Number(s.max), home = m.getCenter(), views = [];
   const box = b => b ? [b.min.x, b.min.y, b.max.x, b.max.y].join() : null;
   function walk(label) {

@@ -39,6 +39,21 @@ UVICORN_ARGS = ("--host", "127.0.0.1", "--log-level", "warning")
 WORKER_ARGS = ("--pool", "solo", "--loglevel", "warning", "--without-gossip", "--without-mingle", "--without-heartbeat")
 
 
+# A page script's lines (inside an async function with ``m``, the Leaflet map, and ``frame``, a
+# promise of the next animation frame): wait until the map's view has settled.
+SETTLE_MAP_JS = """  // Until the map stays put over three frames (the result's fitBounds, a phone's folding panel),
+  // no zoom animation running (setView does nothing during one, and the zoom changes at its end).
+  m.stop();
+  let last = '', same = 0;
+  for (let i = 0; i < 120 && same < 3; i++) {
+    await frame();
+    const q = m.getContainer().getBoundingClientRect(), c = m.getCenter();
+    const key = [q.left, q.top, q.width, q.height, c.lat, c.lng, m.getZoom(), m._animatingZoom].join();
+    same = key === last && !m._animatingZoom ? same + 1 : 0; last = key;
+  }
+"""
+
+
 def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
         sock.bind(("127.0.0.1", 0))
