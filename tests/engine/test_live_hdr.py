@@ -103,3 +103,20 @@ def test_too_few_or_degenerate_clouds_give_no_region() -> None:
     regions = highest_density_regions(*with_nan.T)
     assert regions and all(r.n_samples == 50 for r in regions)
     assert not regions[-1].reliable
+
+
+def test_a_large_sobol_cloud_is_thinned_to_a_sample_of_the_same_law() -> None:
+    # Every second point of a (scrambled) Sobol' sequence has the same first binary digit in one
+    # of its coordinates (scipy's: the second): a stride of 2 would keep half of that parameter's
+    # range. The kept subset must cover the unit square as the whole sample does.
+    from app.engine.live.hdr import _fit_points
+    from app.engine.sampling import unit_samples
+
+    pts = unit_samples(40_000, 2, seed=3, design="sobol")
+    # The trap a stride falls into:
+    assert any(np.all(pts[::2, j] < 0.5) or np.all(pts[::2, j] >= 0.5) for j in range(2))
+    kept = _fit_points(pts, 20_000)
+    assert len(kept) == 20_000 and len(np.unique(kept, axis=0)) == 20_000
+    for j in range(2):
+        assert abs(float(np.mean(kept[:, j] < 0.5)) - 0.5) < 0.02
+    assert np.array_equal(kept, _fit_points(pts, 20_000))  # fixed: the same cloud, the same regions

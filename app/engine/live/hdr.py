@@ -22,8 +22,8 @@ Estimate, step by step (docs/live.md):
 Samples needed: the (1 - alpha) quantile rests on the (1 - alpha) n samples beyond it; with fewer
 than 10 of them (n < 10 / (1 - alpha): 20 for 50 %, 200 for 95 %, about 3,300 for 99.7 %) the level
 is noise and the region is flagged ``reliable = False``. Clouds above ``MAX_KDE_SAMPLES`` are
-thinned to that many evenly spaced samples (Monte Carlo rows are independent, so any fixed subset
-is an independent sample).
+thinned to a fixed random subset of that many samples (a random subset of a sample, pseudo-random
+or Sobol', is a sample of the same law; evenly spaced rows of a Sobol' sample would not be).
 """
 
 from __future__ import annotations
@@ -45,6 +45,8 @@ MIN_SAMPLES = 30
 #: Samples the KDE is fitted to at most (evenly spaced rows of a larger cloud): 20,000 keeps 60
 #: samples beyond the 99.7 % level; the binned KDE costs little more per sample.
 MAX_KDE_SAMPLES = 20_000
+#: Seed of the subset a larger cloud is thinned to (fixed: the same cloud gives the same regions).
+THINNING_SEED = 0x4844
 #: Grid nodes per axis: a Gaussian cloud's kernel is about 7 grid steps wide at 2,000 samples.
 GRID_POINTS = 256
 #: A piece of a region holding fewer samples than this is dropped: a bump of the KDE around one or
@@ -123,7 +125,11 @@ def _fit_points(points_m: FloatArray, max_samples: int) -> FloatArray:
     n = len(points_m)
     if n <= max_samples:
         return points_m
-    return points_m[np.linspace(0, n - 1, max_samples).round().astype(np.int64)]
+    # A fixed random subset, not evenly spaced rows: every second point of a Sobol' sample (a faces
+    # tube's) shares the first binary digit of one coordinate, so a stride would keep half the
+    # box's range of that parameter. A random subset of any sample is a sample of the same law.
+    keep = np.random.default_rng(THINNING_SEED).choice(n, size=max_samples, replace=False)
+    return points_m[np.sort(keep)]
 
 
 def _binned_kde(fit: FloatArray, kcov: FloatArray, gx: FloatArray, gy: FloatArray) -> tuple[FloatArray, FloatArray]:
