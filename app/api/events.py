@@ -74,7 +74,6 @@ class JobWatcher:
         self._listener: asyncio.Task[None] | None = None
         self._wake = asyncio.Event()
         self.reads = 0
-        self.notices_seen = 0
 
     def start(self) -> None:
         """Start the refresh loop on the running event loop (idempotent)."""
@@ -87,7 +86,6 @@ class JobWatcher:
         from app.changes import listen
 
         async for job_id in listen(redis_url, channel):
-            self.notices_seen += 1
             # Only a job someone here follows is worth a read; the round reads all of them at once.
             if job_id in self._watches or self.cache.is_hot(job_id, self.hot_idle_s):
                 self._wake.set()

@@ -122,21 +122,27 @@ function mercatorInto(out, ll, proj, tr, scale, origin) {
   out.y = Math.round(y) - origin.y;
 }
 
+/** The box of items[0..n) written into lo and hi in place (keys a and b: lat/lng or x/y), as L.Bounds extends it. */
+function spanInto(lo, hi, items, n, a, b) {
+  var j, p;
+  lo[a] = hi[a] = items[0][a];
+  lo[b] = hi[b] = items[0][b];
+  for (j = 1; j < n; j++) {
+    p = items[j];
+    lo[a] = Math.min(p[a], lo[a]);
+    lo[b] = Math.min(p[b], lo[b]);
+    hi[a] = Math.max(p[a], hi[a]);
+    hi[b] = Math.max(p[b], hi[b]);
+  }
+}
+
 BlendOutline.prototype.showOn = function (layer) {
   var ll = this.latlngs, n = ll.length, map = layer._map;
   // Polygon._convertLatLngs drops a last vertex equal to the first: a blend never makes one, but
   // should it, Leaflet's own setLatLngs draws it.
   if (n < 3 || ll[0].equals(ll[n - 1])) { layer.setLatLngs(ll); return; }
-  var sw = this.bounds._southWest, ne = this.bounds._northEast, j, p;
-  sw.lat = ne.lat = ll[0].lat;
-  sw.lng = ne.lng = ll[0].lng;
-  for (j = 1; j < n; j++) {
-    p = ll[j];
-    sw.lat = Math.min(p.lat, sw.lat);
-    sw.lng = Math.min(p.lng, sw.lng);
-    ne.lat = Math.max(p.lat, ne.lat);
-    ne.lng = Math.max(p.lng, ne.lng);
-  }
+  var j, p;
+  spanInto(this.bounds._southWest, this.bounds._northEast, ll, n, 'lat', 'lng');
   layer._latlngs = this.wrapped;
   layer._bounds = this.bounds;
   if (!map || !layer._path) return;  // off the map (its toggle): Leaflet projects it when it is added again
@@ -148,15 +154,7 @@ BlendOutline.prototype.showOn = function (layer) {
     for (j = 0; j < n; j++) { p = map.latLngToLayerPoint(ll[j]); pts[j].x = p.x; pts[j].y = p.y; }
   }
   var min = this.rawPx.min, max = this.rawPx.max;
-  min.x = max.x = pts[0].x;
-  min.y = max.y = pts[0].y;
-  for (j = 1; j < n; j++) {
-    p = pts[j];
-    min.x = Math.min(p.x, min.x);
-    max.x = Math.max(p.x, max.x);
-    min.y = Math.min(p.y, min.y);
-    max.y = Math.max(p.y, max.y);
-  }
+  spanInto(min, max, pts, n, 'x', 'y');
   var w = layer._clickTolerance();
   this.px.min.x = min.x - w;
   this.px.min.y = min.y - w;
